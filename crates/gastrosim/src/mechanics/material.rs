@@ -1,0 +1,339 @@
+//! Membrane material laws (paper eq 6 and a neo-Hookean reference law).
+//!
+//! A law gives the strain-energy density per unit *reference* area, `ρ0W`, as a function of
+//! the metric `a_αβ = r,α · r,β` of a quadrature corner, given the reference metric `A_αβ`,
+//! together with `S^αβ = ∂(ρ0W)/∂a_αβ` (with `a12` counted once). Fibre stretches are
+//! `λ_c = √(a11/A11)` (circular layer, along s̃1) and `λ_l = √(a22/A22)` (longitudinal layer,
+//! along s̃2) — NOTES §1.1 — and the nominal fibre force (per unit reference length, the
+//! paper's `T`) conjugate to `λ_α` is `T_α = ∂(ρ0W)/∂λ_α = 2 λ_α A_αα S^αα`.
+
+use crate::surface::RefCorner;
+
+/// Result of evaluating a law at one corner.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LawEval {
+    /// Energy density per reference area (mN/cm).
+    pub w: f64,
+    /// `[S11, S22, S12] = ∂(ρ0W)/∂[a11, a22, a12]`.
+    pub s: [f64; 3],
+    /// Is this corner wrinkled (a fibre direction slack under the tension-field rule)?
+    pub wrinkled: bool,
+}
+
+/// A hyperelastic membrane law. Implementations must be exact derivatives: `s` is the
+/// gradient of `w` (tested against central differences).
+pub trait MembraneLaw: Sync + Send {
+    /// Energy density and its metric gradient at deformed metric `a = [a11, a22, a12]`.
+    fn eval(&self, a: [f64; 3], r: &RefCorner) -> LawEval;
+    /// Passive fibre tensions `(T_c, T_l)` (mN/cm per reference length) at fibre stretches
+    /// `(λ_c, λ_l)` with no shear, for analytic reference solutions.
+    fn fibre_tensions(&self, lambda_c: f64, lambda_l: f64) -> (f64, f64);
+}
+
+/// How compressive fibre stresses are handled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wrinkling {
+    /// The law is used as it is, compression included.
+    None,
+    /// Tension field (no compression): the energy is relaxed to
+    /// `W̃(λ) = min_{μ ≥ λ} W(μ)` componentwise in the fibre stretches, i.e. a fibre that would
+    /// be compressed wrinkles (its material stretch exceeds the geometric one) and carries no
+    /// force. By the envelope theorem the forces remain the exact gradient of `W̃`.
+    TensionField,
+}
+
+/// The paper's passive law (eq 6) plus a small fibre-angle shear term:
+///
+/// `ρ0W = ½[c1 x² + 2c3 x y + c2 y² + c14 (exp(c4 x² + c5 y² + 2c6 x y) − 1)] + ½ c_shear γ²`
+///
+/// with `x = λ_l − 1`, `y = λ_c − 1`, and `γ = cos φ − cos Φ` the change of the cosine of the
+/// angle between the two fibre families (0 when they stay at their reference angle). The
+/// paper's law has no shear term; without one the fibre net is a mechanism, so a shear modulus
+/// of the order of the paper's measured 0.01 T_max (its §3) is added (`c_shear`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Miftahof {
+    /// c1 (mN/cm): longitudinal linear modulus.
+    pub c1: f64,
+    /// c2 (mN/cm): circumferential linear modulus.
+    pub c2: f64,
+    /// c3 (mN/cm): linear coupling.
+    pub c3: f64,
+    /// c4 (1): longitudinal exponent.
+    pub c4: f64,
+    /// c5 (1): circumferential exponent.
+    pub c5: f64,
+    /// c6 (1): exponent coupling.
+    pub c6: f64,
+    /// c14 (mN/cm): exponential amplitude.
+    pub c14: f64,
+    /// Shear modulus on the fibre angle (mN/cm).
+    pub c_shear: f64,
+    /// Compression handling.
+    pub wrinkling: Wrinkling,
+}
+
+impl Miftahof {
+    /// Fibre part: energy and `(∂W/∂y, ∂W/∂x) = (T_c, T_l)` at `x = λ_l − 1`, `y = λ_c − 1`.
+    #[inline(always)]
+    fn fibre(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        let q = self.c4 * x * x + self.c5 * y * y + 2.0 * self.c6 * x * y;
+        let e = q.exp();
+        let w = 0.5
+            * (self.c1 * x * x + 2.0 * self.c3 * x * y + self.c2 * y * y + self.c14 * (e - 1.0));
+        let tl = self.c1 * x + self.c3 * y + self.c14 * (self.c4 * x + self.c6 * y) * e;
+        let tc = self.c3 * x + self.c2 * y + self.c14 * (self.c5 * y + self.c6 * x) * e;
+        (w, tc, tl)
+    }
+
+    /// ∂T_c/∂y and ∂T_l/∂x (positive for a convex law).
+    #[inline(always)]
+    fn fibre_stiff(&self, x: f64, y: f64) -> (f64, f64) {
+        let q = self.c4 * x * x + self.c5 * y * y + 2.0 * self.c6 * x * y;
+        let e = q.exp();
+        let gc = self.c5 * y + self.c6 * x;
+        let gl = self.c4 * x + self.c6 * y;
+        (
+            self.c2 + self.c14 * e * (self.c5 + 2.0 * gc * gc),
+            self.c1 + self.c14 * e * (self.c4 + 2.0 * gl * gl),
+        )
+    }
+
+    /// Solve `T_c(x, y) = 0` for `y ≥ y0` (or `T_l = 0` for `x ≥ x0` when `circ` is false):
+    /// Newton safeguarded by a bracket (the tension increases with its own stretch).
+    fn slack(&self, x: f64, y: f64, circ: bool) -> f64 {
+        let t_at = |s: f64| {
+            let (xx, yy) = if circ { (x, s) } else { (s, y) };
+            let (_, tc, tl) = self.fibre(xx, yy);
+            let (kc, kl) = self.fibre_stiff(xx, yy);
+            if circ {
+                (tc, kc)
+            } else {
+                (tl, kl)
+            }
+        };
+        let mut lo = if circ { y } else { x };
+        let mut hi = lo.abs() + 1.0;
+        while t_at(hi).0 < 0.0 {
+            hi = 2.0 * hi + 1.0;
+        }
+        let mut s = lo;
+        for _ in 0..100 {
+            let (t, k) = t_at(s);
+            if t < 0.0 {
+                lo = s;
+            } else {
+                hi = s;
+            }
+            let mut next = s - t / k;
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - s).abs() <= 1e-15 * (1.0 + s.abs()) || hi - lo <= 1e-15 * (1.0 + s.abs()) {
+                return next;
+            }
+            s = next;
+        }
+        s
+    }
+
+    /// Relaxed fibre energy and tensions under the selected wrinkling rule.
+    #[inline]
+    pub fn fibre_relaxed(&self, lambda_c: f64, lambda_l: f64) -> (f64, f64, f64, bool) {
+        let (x, y) = (lambda_l - 1.0, lambda_c - 1.0);
+        let (w, tc, tl) = self.fibre(x, y);
+        if self.wrinkling == Wrinkling::None || (tc >= 0.0 && tl >= 0.0) {
+            return (w, tc, tl, false);
+        }
+        // KKT cases of min_{μ ≥ λ} W(μ) for a convex W: c slack, l slack, both slack.
+        if tc < 0.0 {
+            let ys = self.slack(x, y, true);
+            let (w2, _, tl2) = self.fibre(x, ys);
+            if tl2 >= 0.0 && ys >= y {
+                return (w2, 0.0, tl2, true);
+            }
+        }
+        if tl < 0.0 {
+            let xs = self.slack(x, y, false);
+            let (w2, tc2, _) = self.fibre(xs, y);
+            if tc2 >= 0.0 && xs >= x {
+                return (w2, tc2, 0.0, true);
+            }
+        }
+        // Both slack: the unconstrained minimum (x, y) = (0, 0), which lies above λ.
+        (0.0, 0.0, 0.0, true)
+    }
+}
+
+impl MembraneLaw for Miftahof {
+    #[inline]
+    fn eval(&self, a: [f64; 3], r: &RefCorner) -> LawEval {
+        let lc = (a[0] / r.a11).sqrt();
+        let ll = (a[1] / r.a22).sqrt();
+        let (w_f, tc, tl, wrinkled) = self.fibre_relaxed(lc, ll);
+        // ∂λ_c/∂a11 = 1/(2 λ_c A11)
+        let mut s = [tc / (2.0 * lc * r.a11), tl / (2.0 * ll * r.a22), 0.0];
+        let mut w = w_f;
+        if self.c_shear != 0.0 {
+            let inv = 1.0 / (a[0] * a[1]).sqrt();
+            let cos_phi = a[2] * inv;
+            let cos_ref = r.a12 / (r.a11 * r.a22).sqrt();
+            let g = cos_phi - cos_ref;
+            w += 0.5 * self.c_shear * g * g;
+            let k = self.c_shear * g;
+            s[0] += k * (-0.5 * cos_phi / a[0]);
+            s[1] += k * (-0.5 * cos_phi / a[1]);
+            s[2] += k * inv;
+        }
+        LawEval { w, s, wrinkled }
+    }
+
+    fn fibre_tensions(&self, lambda_c: f64, lambda_l: f64) -> (f64, f64) {
+        let (_, tc, tl, _) = self.fibre_relaxed(lambda_c, lambda_l);
+        (tc, tl)
+    }
+}
+
+/// Incompressible neo-Hookean membrane: `ρ0W = (μH/2)(tr C + 1/det C − 3)` with the 2D right
+/// Cauchy–Green tensor `C = A⁻¹a`: `tr C = A^{αβ} a_αβ`, `det C = a/A`. Used for the
+/// closed-end tube benchmark (NOTES §6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeoHookean {
+    /// μH: shear modulus × thickness (mN/cm).
+    pub mu_h: f64,
+}
+
+impl MembraneLaw for NeoHookean {
+    #[inline]
+    fn eval(&self, a: [f64; 3], r: &RefCorner) -> LawEval {
+        let big_a = r.sqrt_a * r.sqrt_a;
+        let det_a = a[0] * a[1] - a[2] * a[2];
+        let tr = (r.a22 * a[0] + r.a11 * a[1] - 2.0 * r.a12 * a[2]) / big_a;
+        let inv_det = big_a / det_a;
+        let h = 0.5 * self.mu_h;
+        let w = h * (tr + inv_det - 3.0);
+        // ∂(1/detC)/∂a_αβ = −A/a² ∂a/∂a_αβ, with ∂a/∂[a11,a22,a12] = [a22, a11, −2a12].
+        let k = -inv_det / det_a;
+        let s = [
+            h * (r.a22 / big_a + k * a[1]),
+            h * (r.a11 / big_a + k * a[0]),
+            h * (-2.0 * r.a12 / big_a + k * (-2.0 * a[2])),
+        ];
+        LawEval { w, s, wrinkled: false }
+    }
+
+    fn fibre_tensions(&self, lambda_c: f64, lambda_l: f64) -> (f64, f64) {
+        let j2 = (lambda_c * lambda_l).powi(2);
+        (
+            self.mu_h * (lambda_c - 1.0 / (lambda_c * j2)),
+            self.mu_h * (lambda_l - 1.0 / (lambda_l * j2)),
+        )
+    }
+}
+
+/// The material law selected by a scenario (static dispatch in the hot loop).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Law {
+    /// Paper eq 6 (+ shear), see [`Miftahof`].
+    Miftahof(Miftahof),
+    /// Neo-Hookean reference law.
+    NeoHookean(NeoHookean),
+}
+
+impl MembraneLaw for Law {
+    #[inline(always)]
+    fn eval(&self, a: [f64; 3], r: &RefCorner) -> LawEval {
+        match self {
+            Law::Miftahof(m) => m.eval(a, r),
+            Law::NeoHookean(m) => m.eval(a, r),
+        }
+    }
+    fn fibre_tensions(&self, lambda_c: f64, lambda_l: f64) -> (f64, f64) {
+        match self {
+            Law::Miftahof(m) => m.fibre_tensions(lambda_c, lambda_l),
+            Law::NeoHookean(m) => m.fibre_tensions(lambda_c, lambda_l),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper(wr: Wrinkling) -> Miftahof {
+        Miftahof { c1: 5.0, c2: 10.0, c3: 1.0, c4: 1.5, c5: 4.0, c6: 0.3, c14: 18.85, c_shear: 0.5, wrinkling: wr }
+    }
+
+    fn fd_check(law: &dyn MembraneLaw, r: &RefCorner, a: [f64; 3]) -> f64 {
+        let e = law.eval(a, r);
+        let mut worst: f64 = 0.0;
+        for d in 0..3 {
+            let h = 1e-6 * a[d].abs().max(1e-3);
+            let mut ap = a;
+            ap[d] += h;
+            let mut am = a;
+            am[d] -= h;
+            let fd = (law.eval(ap, r).w - law.eval(am, r).w) / (2.0 * h);
+            worst = worst.max((fd - e.s[d]).abs() / (1.0 + e.s[d].abs()));
+        }
+        worst
+    }
+
+    #[test]
+    fn stresses_are_exact_energy_gradients() {
+        let r = RefCorner::from_edges([0.3, 0.05, 0.0], [0.02, 0.0, 0.5]);
+        let laws: Vec<Box<dyn MembraneLaw>> = vec![
+            Box::new(paper(Wrinkling::None)),
+            Box::new(paper(Wrinkling::TensionField)),
+            Box::new(NeoHookean { mu_h: 7.0 }),
+        ];
+        for law in &laws {
+            for &(sc, sl, sh) in &[(1.2, 1.3, 0.01), (1.05, 0.9, -0.02), (0.8, 1.4, 0.03), (0.9, 0.85, 0.0)] {
+                let c = [0.3 * sc, 0.05 * sc, 0.0];
+                let l = [0.02 * sl + sh, sh, 0.5 * sl];
+                let a = [crate::vec3::dot(c, c), crate::vec3::dot(l, l), crate::vec3::dot(c, l)];
+                let err = fd_check(law.as_ref(), &r, a);
+                assert!(err < 1e-6, "relative FD error {err:e} at stretches ({sc}, {sl})");
+            }
+        }
+    }
+
+    #[test]
+    fn paper_law_reproduces_the_calibration_point() {
+        // NOTES §4: λ_l = 1.35, λ_c = 1.24 give T_c ≈ 34.7 mN/cm (the paper's max T_c).
+        let (tc, tl) = paper(Wrinkling::None).fibre_tensions(1.24, 1.35);
+        assert!((tc - 34.69).abs() < 0.05, "T_c = {tc}");
+        assert!(tl > 0.0);
+    }
+
+    #[test]
+    fn tension_field_never_compresses_and_is_continuous() {
+        let m = paper(Wrinkling::TensionField);
+        for ic in 0..40 {
+            for il in 0..40 {
+                let lc = 0.6 + 0.02 * ic as f64;
+                let ll = 0.6 + 0.02 * il as f64;
+                let (_, tc, tl, wr) = m.fibre_relaxed(lc, ll);
+                assert!(tc >= 0.0 && tl >= 0.0, "compression at ({lc}, {ll}): {tc}, {tl}");
+                let (_, tc0, tl0, _) = paper(Wrinkling::None).fibre_relaxed(lc, ll);
+                if tc0 >= 0.0 && tl0 >= 0.0 {
+                    assert!(!wr && tc == tc0 && tl == tl0);
+                }
+                // Continuity across the wrinkling boundary.
+                let (_, tc2, tl2, _) = m.fibre_relaxed(lc + 1e-7, ll + 1e-7);
+                assert!((tc2 - tc).abs() < 1e-4 && (tl2 - tl).abs() < 1e-4);
+            }
+        }
+    }
+
+    #[test]
+    fn neo_hookean_fibre_tensions_match_metric_form() {
+        let m = NeoHookean { mu_h: 3.0 };
+        let r = RefCorner::from_edges([0.2, 0.0, 0.0], [0.0, 0.0, 0.3]);
+        let (lc, ll) = (1.3, 1.1);
+        let a = [(0.2 * lc) * (0.2 * lc), (0.3 * ll) * (0.3 * ll), 0.0];
+        let e = m.eval(a, &r);
+        let (tc, tl) = m.fibre_tensions(lc, ll);
+        assert!((2.0 * lc * r.a11 * e.s[0] - tc).abs() < 1e-12);
+        assert!((2.0 * ll * r.a22 * e.s[1] - tl).abs() < 1e-12);
+    }
+}
