@@ -1,1 +1,194 @@
-fn main() {}
+//! `gastrosim`: the command-line shell around the library.
+//!
+//! ```text
+//! gastrosim run [FILE.toml | --scenario NAME] [--out DIR] [--set key.path=value]...
+//! gastrosim check FILE.toml [--set key.path=value]...
+//! gastrosim scenarios
+//! ```
+//! Exit codes: 0 success, 1 a run that failed after starting, 2 bad input.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use gastrosim::run::{Observer, Progress, RunError, Status};
+use gastrosim::scenario::{Scenario, BUILTINS, DEFAULT_SCENARIO};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "gastrosim", version, about = "Electromechanics of the human stomach as a thin soft shell")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario file, a built-in scenario, or (with neither) the default scenario.
+    Run {
+        /// Scenario file (TOML).
+        file: Option<PathBuf>,
+        /// Built-in scenario name (see `gastrosim scenarios`).
+        #[arg(long, conflicts_with = "file")]
+        scenario: Option<String>,
+        /// Output folder.
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+        /// Override a scenario value, e.g. `--set pressure.p_kpa=0.5` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Validate a scenario file without running it and print the resolved scenario.
+    Check {
+        /// Scenario file (TOML), or a built-in name with --scenario.
+        file: Option<PathBuf>,
+        /// Built-in scenario name.
+        #[arg(long, conflicts_with = "file")]
+        scenario: Option<String>,
+        /// Override a scenario value (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// List the built-in scenarios.
+    Scenarios,
+}
+
+/// A one-line error with an exit code.
+struct Failure {
+    code: i32,
+    msg: String,
+}
+
+fn load(file: &Option<PathBuf>, scenario: &Option<String>, set: &[String]) -> Result<Scenario, Failure> {
+    let bad = |msg: String| Failure { code: 2, msg };
+    match (file, scenario) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read scenario file {}: {e}", path.display())))?;
+            Scenario::from_toml(&text, Some(&path.display().to_string()), set).map_err(|e| bad(e.to_string()))
+        }
+        (None, Some(name)) => Scenario::builtin(name, set).map_err(|e| bad(e.to_string())),
+        (None, None) => Scenario::builtin(DEFAULT_SCENARIO, set).map_err(|e| bad(e.to_string())),
+    }
+}
+
+struct Bar {
+    bar: Option<ProgressBar>,
+    last_log: std::time::Instant,
+}
+
+impl Observer for Bar {
+    fn progress(&mut self, p: &Progress) {
+        let msg = format!(
+            "t = {:.3}/{:.3} s  steps {}  {:.0} steps/s  dt {:.2e} s  residual {:.2e}",
+            p.t_s, p.t_end_s, p.steps, p.steps_per_s, p.dt_s, p.residual
+        );
+        match &self.bar {
+            Some(b) => {
+                b.set_position((1000.0 * p.t_s / p.t_end_s).min(1000.0) as u64);
+                b.set_message(msg);
+            }
+            None => {
+                if self.last_log.elapsed().as_secs_f64() >= 5.0 {
+                    self.last_log = std::time::Instant::now();
+                    let eta = if p.t_s > 0.0 { p.wall_s * (p.t_end_s / p.t_s - 1.0) } else { f64::NAN };
+                    tracing::info!("{msg}  wall {:.1} s  ETA ≤ {:.0} s", p.wall_s, eta);
+                }
+            }
+        }
+    }
+    fn note(&mut self, msg: &str) {
+        match &self.bar {
+            Some(b) => b.println(msg),
+            None => tracing::info!("{msg}"),
+        }
+    }
+}
+
+fn run_cmd(file: Option<PathBuf>, scenario: Option<String>, out: PathBuf, set: Vec<String>) -> Result<(), Failure> {
+    let scn = load(&file, &scenario, &set)?;
+    let tty = std::io::stderr().is_terminal();
+    let bar = if tty {
+        let b = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+        b.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} ETA {eta} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Some(b)
+    } else {
+        None
+    };
+    let mut obs = Bar { bar, last_log: std::time::Instant::now() };
+    obs.note(&format!("scenario '{}': {}", scn.name, scn.description));
+    let res = gastrosim::run::run(&scn, &out, &mut obs);
+    if let Some(b) = &obs.bar {
+        b.finish_and_clear();
+    }
+    match res {
+        Ok(o) => {
+            let s = &o.summary;
+            println!("status      {}", match s.status { Status::Complete => "complete", Status::Incomplete => "INCOMPLETE", Status::Failed => "FAILED" });
+            if let Some(r) = &s.reason {
+                println!("reason      {r}");
+            }
+            println!("results     {}", o.out.display());
+            println!("simulated   {:.4} s in {} steps, {:.2} s wall, {:.3e} node-steps/s", s.t_end, s.steps, s.wall_s, s.node_steps_per_s);
+            println!("pressure    {:.4} kPa   volume {:.1} mL (reference {:.1} mL)", s.pressure_kpa, s.volume_ml, s.reference_volume_ml);
+            println!("residual    {:.2e}   wrinkled area fraction {:.3}", s.equilibrium_residual, s.wrinkled_fraction);
+            println!("{:<10} {:>10} {:>10} {:>10}  unit", "field", "min", "mean", "max");
+            for (name, st) in &s.fields {
+                let unit = s.units.get(&format!("fields.{name}")).map(String::as_str).unwrap_or("");
+                println!("{name:<10} {:>10.4} {:>10.4} {:>10.4}  {unit}", st.min, st.mean, st.max);
+            }
+            if s.status == Status::Incomplete {
+                return Err(Failure { code: 1, msg: "run incomplete (see summary.json)".into() });
+            }
+            Ok(())
+        }
+        Err(e) => {
+            let code = e.exit_code();
+            let msg = match &e {
+                RunError::Failed(_) => format!("{e} (summary.json written with status \"failed\")"),
+                _ => e.to_string(),
+            };
+            Err(Failure { code, msg })
+        }
+    }
+}
+
+fn main() {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .init();
+    let result = match cli.cmd.unwrap_or(Cmd::Run { file: None, scenario: None, out: PathBuf::from("results"), set: vec![] }) {
+        Cmd::Run { file, scenario, out, set } => run_cmd(file, scenario, out, set),
+        Cmd::Check { file, scenario, set } => load(&file, &scenario, &set).and_then(|s| {
+            let resolved = s.resolved().map_err(|e| Failure { code: 2, msg: e.to_string() })?;
+            let (_, surf, sim) = gastrosim::run::setup(&resolved).map_err(|e| Failure { code: e.exit_code(), msg: e.to_string() })?;
+            print!("{}", resolved.to_toml());
+            println!(
+                "# ok: {} × {} grid, reference volume {:.1} mL, regions {}, stability limit {:.3e} s, dt {:.3e} s",
+                surf.grid.n1,
+                surf.grid.n2,
+                sim.membrane.volume(&surf.x),
+                surf.region_names.len(),
+                sim.stability.dt_max / 1000.0,
+                sim.dt / 1000.0
+            );
+            Ok(())
+        }),
+        Cmd::Scenarios => {
+            for (name, desc, _) in BUILTINS {
+                println!("{name:<14} {desc}");
+            }
+            Ok(())
+        }
+    };
+    if let Err(f) = result {
+        eprintln!("error: {}", f.msg);
+        std::process::exit(f.code);
+    }
+}

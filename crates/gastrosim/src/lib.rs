@@ -16,6 +16,7 @@
 pub mod geometry;
 pub mod grid;
 pub mod mechanics;
+pub mod run;
 pub mod output;
 pub mod scenario;
 pub mod simulation;

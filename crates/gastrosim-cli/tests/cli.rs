@@ -1,0 +1,138 @@
+//! End-to-end tests of the `gastrosim` binary: outputs, listing, checking, and every kind of
+//! bad input giving a one-line error with the right exit code.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gastrosim"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The last line of stderr is the error; it must be one line starting with "error:".
+fn error_line(o: &Output) -> String {
+    let e = stderr(o);
+    let last = e.lines().last().unwrap_or("").to_string();
+    assert!(last.starts_with("error: "), "stderr: {e}");
+    assert!(!e.contains("panicked") && !e.contains("RUST_BACKTRACE"), "panic: {e}");
+    last
+}
+
+const SMALL: &[&str] = &["--set", "grid.around=16", "--set", "grid.along=25", "--set", "geometry.length_cm=8", "--set", "time.tolerance=1e-6"];
+
+#[test]
+fn run_cylinder_writes_every_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("res");
+    let mut args = vec!["run", "--scenario", "cylinder", "--out", out.to_str().unwrap(), "--set", "output.every_s=0.05"];
+    args.extend_from_slice(SMALL);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("status      complete"), "{stdout}");
+    for f in ["scenario.toml", "summary.json", "regions.csv", "fields.pvd", "maps/lambda_c.png", "maps/T_c.png", "maps/wrinkled.png"] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "complete");
+    for key in ["scenario", "t_end", "steps", "wall_s", "node_steps_per_s", "pressure_kpa", "volume_ml", "wrinkled_fraction", "equilibrium_residual", "fields", "regions"] {
+        assert!(!s[key].is_null(), "summary.json lacks {key}");
+    }
+    assert!(s["equilibrium_residual"].as_f64().unwrap() < 1e-6);
+    assert!((s["pressure_kpa"].as_f64().unwrap() - 0.1).abs() < 1e-12);
+    for field in ["lambda_c", "lambda_l", "T_c", "T_l", "t_c", "t_l", "wrinkled"] {
+        let st = &s["fields"][field];
+        assert!(st["min"].as_f64().unwrap() <= st["mean"].as_f64().unwrap() && st["mean"].as_f64().unwrap() <= st["max"].as_f64().unwrap(), "{field}: {st}");
+    }
+    assert!(s["regions"]["middle"]["lambda_c"]["mean"].as_f64().unwrap() > 1.05);
+    let frames = std::fs::read_dir(out.join("fields")).unwrap().count();
+    let pvd = std::fs::read_to_string(out.join("fields.pvd")).unwrap();
+    assert_eq!(pvd.matches("<DataSet").count(), frames);
+    assert!(frames >= 3, "expected several frames, got {frames}");
+    let csv = std::fs::read_to_string(out.join("regions.csv")).unwrap();
+    assert!(csv.starts_with("region,field,unit,min,mean,max\n"));
+    assert_eq!(csv.lines().count(), 1 + 3 * 8);
+    // The resolved scenario is itself a valid scenario.
+    let c = run(&["check", out.join("scenario.toml").to_str().unwrap()]);
+    assert!(c.status.success(), "{}", stderr(&c));
+}
+
+#[test]
+fn scenarios_and_check() {
+    let o = run(&["scenarios"]);
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("inflation") && s.contains("cylinder"), "{s}");
+    let o = run(&["check", "--scenario", "inflation", "--set", "pressure.p_kpa=0.3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("p_kpa = 0.3") && s.contains("# ok: 64 × 64 grid"), "{s}");
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn bad_input_gets_one_line_and_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let cyl = "name = \"c\"\n[geometry]\nkind = \"cylinder\"\nradius_cm = 1.0\nlength_cm = 5.0\n";
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["run".into(), write(dir.path(), "a.toml", "name = [")], "a.toml"),
+        (vec!["run".into(), write(dir.path(), "b.toml", &format!("{cyl}[material]\nbogus = 1\n"))], "unknown field `bogus`"),
+        (vec!["run".into(), write(dir.path(), "c.toml", &format!("{cyl}[material]\nc1 = \"five\"\n"))], "c1"),
+        (vec!["run".into(), write(dir.path(), "d.toml", &format!("{cyl}[material]\nc2 = -1.0\n"))], "material.c2 = -1"),
+        (vec!["run".into(), write(dir.path(), "e.toml", &format!("{cyl}[pressure]\np_kpa = nan\n"))], "pressure.p_kpa = NaN"),
+        (vec!["run".into(), write(dir.path(), "f.toml", &format!("{cyl}[grid]\naround = 4\n"))], "grid.around = 4"),
+        (vec!["run".into(), write(dir.path(), "g.toml", &format!("{cyl}[time]\ndt_s = 1.0\n"))], "stability limit"),
+        (vec!["run".into(), write(dir.path(), "h.toml", "name = \"h\"\n[geometry]\nkind = \"sphere\"\nradius_cm = 1.0\nopening_radius_cm = 2.0\n")], "geometry.opening_radius_cm = 2"),
+        (vec!["run".into(), write(dir.path(), "i.toml", "name = \"i\"\n[geometry]\nkind = \"torus\"\n")], "torus"),
+        (vec!["run".into(), dir.path().join("missing.toml").to_str().unwrap().into()], "cannot read scenario file"),
+        (vec!["run".into(), "--scenario".into(), "nope".into()], "no built-in scenario named 'nope'"),
+        (vec!["run".into(), "--scenario".into(), "cylinder".into(), "--set".into(), "pressure".into()], "expected key.path=value"),
+        (vec!["run".into(), "--scenario".into(), "cylinder".into(), "--set".into(), "time.safety=2".into()], "time.safety = 2"),
+        (vec!["check".into(), write(dir.path(), "j.toml", &format!("{cyl}[geometry.extra]\n"))], "geometry"),
+    ];
+    for (args, needle) in cases {
+        let mut cmd = bin();
+        cmd.args(&args);
+        if args[0] == "run" {
+            cmd.arg("--out").arg(dir.path().join("o"));
+        }
+        let o = cmd.output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        let line = error_line(&o);
+        assert!(line.contains(needle), "{args:?}: '{line}' does not mention '{needle}'");
+    }
+    // An output folder that cannot be created (a path under a regular file).
+    let file = write(dir.path(), "plain", "x");
+    let o = run(&["run", "--scenario", "cylinder", "--out", &format!("{file}/sub")]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(error_line(&o).contains("cannot write"));
+}
+
+#[test]
+fn a_run_that_goes_non_finite_fails_with_exit_1_and_says_where() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("blow");
+    // A fixed step just under the limit measured at the reference state; the sudden 0.5 kPa
+    // stiffens the membrane beyond it.
+    let o = run(&[
+        "run", "--scenario", "cylinder", "--out", out.to_str().unwrap(),
+        "--set", "pressure.p_kpa=0.5", "--set", "pressure.ramp_s=0", "--set", "time.dt_s=3.0e-3", "--set", "output.maps=false",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let line = error_line(&o);
+    assert!(line.contains("non-finite") && line.contains("region 'proximal'") && line.contains("reduce time.dt_s"), "{line}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "failed");
+    assert!(s["reason"].as_str().unwrap().contains("non-finite"));
+}

@@ -1,0 +1,159 @@
+//! Verification of the membrane mechanics against exact solutions (docs/verification.md).
+
+mod common;
+use common::*;
+use gastrosim::geometry::{build, thirds, Cylinder, Sides, Sphere};
+use gastrosim::grid::Grid;
+use gastrosim::mechanics::MembraneLaw;
+use gastrosim::surface::{area, enclosed_volume_grad};
+use std::f64::consts::PI;
+
+#[test]
+fn volume_and_area_converge_at_second_order() {
+    let cyl = Cylinder { radius: 1.3, length: 5.0 };
+    let sph = Sphere { radius: 2.0, opening: 0.6 };
+    let (v_cyl, a_cyl) = (PI * 1.3 * 1.3 * 5.0, 2.0 * PI * 1.3 * 5.0);
+    let mut errs = [vec![], vec![], vec![], vec![]];
+    for n in [8usize, 16, 32, 64] {
+        let g = Grid::new(n, n / 2 + 1);
+        let c = build(&cyl, g, &thirds(), Sides::None).unwrap();
+        let s = build(&sph, g, &thirds(), Sides::None).unwrap();
+        let vc = enclosed_volume_grad(g, &c.x, [0.0; 3]).0.abs();
+        let vs = enclosed_volume_grad(g, &s.x, [0.0; 3]).0.abs();
+        errs[0].push((vc - v_cyl).abs() / v_cyl);
+        errs[1].push((area(g, &c.x) - a_cyl).abs() / a_cyl);
+        errs[2].push((vs - sph.exact_volume()).abs() / sph.exact_volume());
+        errs[3].push((area(g, &s.x) - sph.exact_area()).abs() / sph.exact_area());
+    }
+    for (name, e) in ["cylinder volume", "cylinder area", "sphere volume", "sphere area"].iter().zip(&errs) {
+        let p = orders(e);
+        println!("{name}: errors {e:?} orders {p:.3?}");
+        assert!(p.last().unwrap() > &1.9 && p.last().unwrap() < &2.1, "{name}: order {p:?}");
+        assert!(e[3] < 5e-3, "{name}: error at n = 64 is {}", e[3]);
+    }
+}
+
+#[test]
+fn clamped_cylinder_hoop_equilibrium() {
+    // Away from the clamped ends: t_c = p r (t per current length) holds up to the polygon
+    // factor cos(π/n1) of the discrete ring, and λ_c solves T_c(λ_c, λ_l)/λ_l = p R λ_c.
+    let scn = cylinder(&["grid.around=48", "grid.along=91"]);
+    let (_, sim) = relax(&scn);
+    let p = sim.info.pressure;
+    let g = sim.membrane.grid;
+    let m = ring_means(&sim, g.n2 / 2);
+    let (r, lc, ll, tc) = (m[0], m[1], m[2], m[3]);
+    let hoop = tc / (p * r) - 1.0;
+    println!("mid ring: r = {r:.6}, λ_c = {lc:.6}, λ_l = {ll:.6}, t_c = {tc:.6}, p r = {:.6}, t_c/(p r) − 1 = {hoop:.3e}", p * r);
+    let polygon = (PI / g.n1 as f64).cos() - 1.0;
+    assert!((hoop - polygon).abs() < 2e-4, "hoop error {hoop:e}, polygon factor {polygon:e}");
+    assert!(hoop.abs() < 3e-3);
+    // Analytic λ_c for the measured λ_l.
+    let law = scn.law();
+    let mut x = lc;
+    for _ in 0..60 {
+        let f = |x: f64| law.fibre_tensions(x, ll).0 / ll - p * 1.0 * x;
+        let d = (f(x + 1e-7) - f(x - 1e-7)) / 2e-7;
+        x -= f(x) / d;
+    }
+    println!("analytic λ_c = {x:.6}, computed {lc:.6}");
+    assert!((x - lc).abs() / (x - 1.0) < 5e-3, "λ_c {lc} vs analytic {x}");
+}
+
+/// Sliding-end (closed-end) tube: at mid-length both t_c = p r and t_l = p r / 2.
+fn sliding_tube(law_overrides: &[&str], n1: usize, p_kpa: f64) -> (f64, f64, f64) {
+    let along = format!("grid.along={}", (n1 as f64 * 12.0 / (2.0 * PI)).round() as usize * 2 + 1);
+    let around = format!("grid.around={n1}");
+    let p = format!("pressure.p_kpa={p_kpa}");
+    let mut o = vec!["boundary.start=slide", "boundary.end=slide", around.as_str(), along.as_str(), p.as_str()];
+    o.extend_from_slice(law_overrides);
+    let scn = cylinder(&o);
+    let (_, sim) = relax(&scn);
+    let g = sim.membrane.grid;
+    let m = ring_means(&sim, g.n2 / 2);
+    (m[1], m[2], sim.info.pressure)
+}
+
+#[test]
+fn closed_end_tube_paper_law_converges_at_second_order() {
+    let law = cylinder(&[]).law();
+    let mut errs = vec![];
+    let mut exact = [0.0; 2];
+    for n1 in [16, 32, 64] {
+        let (lc, ll, p) = sliding_tube(&[], n1, 0.1);
+        // Analytic: T_c/λ_l = p R λ_c and T_l/λ_c = p R λ_c / 2 (R = 1 cm).
+        exact = newton2(
+            |x| {
+                let (tc, tl) = law.fibre_tensions(x[0], x[1]);
+                [tc / x[1] - p * x[0], tl / x[0] - 0.5 * p * x[0]]
+            },
+            [1.2, 1.1],
+        );
+        let e = ((lc - exact[0]).abs()).max((ll - exact[1]).abs());
+        println!("n1 = {n1}: λ_c = {lc:.6}, λ_l = {ll:.6}; exact {:.6}, {:.6}; error {e:.3e}", exact[0], exact[1]);
+        errs.push(e);
+    }
+    let p = orders(&errs);
+    println!("orders {p:.3?}");
+    assert!(errs[2] < 1e-3, "error at n1 = 64: {}", errs[2]);
+    assert!(p[1] > 1.8, "observed order {p:?}");
+    assert!(exact[0] > 1.05);
+}
+
+#[test]
+fn closed_end_neo_hookean_tube_matches_reference_values() {
+    // NOTES §6: P/(μH/R) = 0.323626 at λθ = 1.1 and 0.527772 at λθ = 1.2 (μH = 10 mN/cm, R = 1 cm).
+    for (ratio, lam) in [(0.323626, 1.1), (0.527772, 1.2)] {
+        let p_kpa = ratio * 10.0 / 100.0;
+        let (lc, ll, _) = sliding_tube(&["material.law=neo-hookean", "material.mu_h=10", "material.wrinkling=none"], 64, p_kpa);
+        // The closed-end condition (2λz² − λθ²)λθ²λz² = 1 gives λz.
+        let lz = {
+            let mut z = 1.0f64;
+            for _ in 0..50 {
+                let f = (2.0 * z * z - lam * lam) * lam * lam * z * z - 1.0;
+                let d = (8.0 * z * z * z - 2.0 * lam * lam * z) * lam * lam;
+                z -= f / d;
+            }
+            z
+        };
+        println!("P/(μH/R) = {ratio}: λθ = {lc:.6} (exact {lam}), λz = {ll:.6} (exact {lz:.6})");
+        assert!((lc - lam).abs() < 1.5e-3, "λθ = {lc}, expected {lam}");
+        assert!((ll - lz).abs() < 1.5e-3, "λz = {ll}, expected {lz}");
+    }
+}
+
+#[test]
+fn undamped_dynamics_conserves_energy_at_second_order() {
+    // Adiabatic gas at p0 in the reference volume: the tube oscillates; no viscosity.
+    let drift = |dt_s: f64| {
+        let dt = format!("time.dt_s={dt_s}");
+        let scn = cylinder(&[
+            "time.mode=dynamic",
+            "material.k_mn_s_per_cm=0",
+            "pressure.law=adiabatic",
+            "pressure.ramp_s=0",
+            "pressure.p_kpa=0.05",
+            "material.wrinkling=none",
+            "grid.around=16",
+            "grid.along=31",
+            dt.as_str(),
+        ]);
+        let (_, _, mut sim) = gastrosim::run::setup(&scn).unwrap();
+        let e0 = sim.energy().total();
+        let t_end = 20.0; // ms
+        let mut worst: f64 = 0.0;
+        let mut scale: f64 = 0.0;
+        while sim.t < t_end - 1e-9 {
+            sim.step().unwrap();
+            let e = sim.energy();
+            worst = worst.max((e.total() - e0).abs());
+            scale = scale.max(e.kinetic);
+        }
+        (worst / scale, sim.stability.dt_max)
+    };
+    let (d1, limit) = drift(2e-5);
+    let (d2, _) = drift(1e-5);
+    println!("relative energy drift: dt = 0.02 ms: {d1:.3e}; dt = 0.01 ms: {d2:.3e}; ratio {:.2}; stability limit {limit:.3e} ms", d1 / d2);
+    assert!(d1 < 1e-2, "drift {d1}");
+    assert!(d1 / d2 > 3.0, "energy error must shrink as dt²: ratio {}", d1 / d2);
+}
