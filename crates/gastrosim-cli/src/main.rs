@@ -16,7 +16,11 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "gastrosim", version, about = "Electromechanics of the human stomach as a thin soft shell")]
+#[command(
+    name = "gastrosim",
+    version,
+    about = "Electromechanics of the human stomach as a thin soft shell"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,
@@ -59,12 +63,18 @@ struct Failure {
     msg: String,
 }
 
-fn load(file: &Option<PathBuf>, scenario: &Option<String>, set: &[String]) -> Result<Scenario, Failure> {
+fn load(
+    file: &Option<PathBuf>,
+    scenario: &Option<String>,
+    set: &[String],
+) -> Result<Scenario, Failure> {
     let bad = |msg: String| Failure { code: 2, msg };
     match (file, scenario) {
         (Some(path), _) => {
-            let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read scenario file {}: {e}", path.display())))?;
-            Scenario::from_toml(&text, Some(&path.display().to_string()), set).map_err(|e| bad(e.to_string()))
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| bad(format!("cannot read scenario file {}: {e}", path.display())))?;
+            Scenario::from_toml(&text, Some(&path.display().to_string()), set)
+                .map_err(|e| bad(e.to_string()))
         }
         (None, Some(name)) => Scenario::builtin(name, set).map_err(|e| bad(e.to_string())),
         (None, None) => Scenario::builtin(DEFAULT_SCENARIO, set).map_err(|e| bad(e.to_string())),
@@ -90,7 +100,11 @@ impl Observer for Bar {
             None => {
                 if self.last_log.elapsed().as_secs_f64() >= 5.0 {
                     self.last_log = std::time::Instant::now();
-                    let eta = if p.t_s > 0.0 { p.wall_s * (p.t_end_s / p.t_s - 1.0) } else { f64::NAN };
+                    let eta = if p.t_s > 0.0 {
+                        p.wall_s * (p.t_end_s / p.t_s - 1.0)
+                    } else {
+                        f64::NAN
+                    };
                     tracing::info!("{msg}  wall {:.1} s  ETA ≤ {:.0} s", p.wall_s, eta);
                 }
             }
@@ -104,7 +118,12 @@ impl Observer for Bar {
     }
 }
 
-fn run_cmd(file: Option<PathBuf>, scenario: Option<String>, out: PathBuf, set: Vec<String>) -> Result<(), Failure> {
+fn run_cmd(
+    file: Option<PathBuf>,
+    scenario: Option<String>,
+    out: PathBuf,
+    set: Vec<String>,
+) -> Result<(), Failure> {
     let scn = load(&file, &scenario, &set)?;
     let tty = std::io::stderr().is_terminal();
     let bar = if tty {
@@ -117,7 +136,10 @@ fn run_cmd(file: Option<PathBuf>, scenario: Option<String>, out: PathBuf, set: V
     } else {
         None
     };
-    let mut obs = Bar { bar, last_log: std::time::Instant::now() };
+    let mut obs = Bar {
+        bar,
+        last_log: std::time::Instant::now(),
+    };
     obs.note(&format!("scenario '{}': {}", scn.name, scn.description));
     let res = gastrosim::run::run(&scn, &out, &mut obs);
     if let Some(b) = &obs.bar {
@@ -126,21 +148,50 @@ fn run_cmd(file: Option<PathBuf>, scenario: Option<String>, out: PathBuf, set: V
     match res {
         Ok(o) => {
             let s = &o.summary;
-            println!("status      {}", match s.status { Status::Complete => "complete", Status::Incomplete => "INCOMPLETE", Status::Failed => "FAILED" });
+            println!(
+                "status      {}",
+                match s.status {
+                    Status::Complete => "complete",
+                    Status::Incomplete => "INCOMPLETE",
+                    Status::Failed => "FAILED",
+                }
+            );
             if let Some(r) = &s.reason {
                 println!("reason      {r}");
             }
             println!("results     {}", o.out.display());
-            println!("simulated   {:.4} s in {} steps, {:.2} s wall, {:.3e} node-steps/s", s.t_end, s.steps, s.wall_s, s.node_steps_per_s);
-            println!("pressure    {:.4} kPa   volume {:.1} mL (reference {:.1} mL)", s.pressure_kpa, s.volume_ml, s.reference_volume_ml);
-            println!("residual    {:.2e}   wrinkled area fraction {:.3}", s.equilibrium_residual, s.wrinkled_fraction);
-            println!("{:<10} {:>10} {:>10} {:>10}  unit", "field", "min", "mean", "max");
+            println!(
+                "simulated   {:.4} s in {} steps, {:.2} s wall, {:.3e} node-steps/s",
+                s.t_end, s.steps, s.wall_s, s.node_steps_per_s
+            );
+            println!(
+                "pressure    {:.4} kPa   volume {:.1} mL (reference {:.1} mL)",
+                s.pressure_kpa, s.volume_ml, s.reference_volume_ml
+            );
+            println!(
+                "residual    {:.2e}   wrinkled area fraction {:.3}",
+                s.equilibrium_residual, s.wrinkled_fraction
+            );
+            println!(
+                "{:<10} {:>10} {:>10} {:>10}  unit",
+                "field", "min", "mean", "max"
+            );
             for (name, st) in &s.fields {
-                let unit = s.units.get(&format!("fields.{name}")).map(String::as_str).unwrap_or("");
-                println!("{name:<10} {:>10.4} {:>10.4} {:>10.4}  {unit}", st.min, st.mean, st.max);
+                let unit = s
+                    .units
+                    .get(&format!("fields.{name}"))
+                    .map(String::as_str)
+                    .unwrap_or("");
+                println!(
+                    "{name:<10} {:>10.4} {:>10.4} {:>10.4}  {unit}",
+                    st.min, st.mean, st.max
+                );
             }
             if s.status == Status::Incomplete {
-                return Err(Failure { code: 1, msg: "run incomplete (see summary.json)".into() });
+                return Err(Failure {
+                    code: 1,
+                    msg: "run incomplete (see summary.json)".into(),
+                });
             }
             Ok(())
         }
@@ -161,7 +212,9 @@ fn main() {
         .with_writer(std::io::stderr)
         .with_target(false)
         .with_ansi(std::io::stderr().is_terminal())
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
         .init();
     let result = match cli.cmd.unwrap_or(Cmd::Run { file: None, scenario: None, out: PathBuf::from("results"), set: vec![] }) {
         Cmd::Run { file, scenario, out, set } => run_cmd(file, scenario, out, set),

@@ -21,35 +21,82 @@ fn error_line(o: &Output) -> String {
     let e = stderr(o);
     let last = e.lines().last().unwrap_or("").to_string();
     assert!(last.starts_with("error: "), "stderr: {e}");
-    assert!(!e.contains("panicked") && !e.contains("RUST_BACKTRACE"), "panic: {e}");
+    assert!(
+        !e.contains("panicked") && !e.contains("RUST_BACKTRACE"),
+        "panic: {e}"
+    );
     last
 }
 
-const SMALL: &[&str] = &["--set", "grid.around=16", "--set", "grid.along=25", "--set", "geometry.length_cm=8", "--set", "time.tolerance=1e-6"];
+const SMALL: &[&str] = &[
+    "--set",
+    "grid.around=16",
+    "--set",
+    "grid.along=25",
+    "--set",
+    "geometry.length_cm=8",
+    "--set",
+    "time.tolerance=1e-6",
+];
 
 #[test]
 fn run_cylinder_writes_every_output() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("res");
-    let mut args = vec!["run", "--scenario", "cylinder", "--out", out.to_str().unwrap(), "--set", "output.every_s=0.05"];
+    let mut args = vec![
+        "run",
+        "--scenario",
+        "cylinder",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "output.every_s=0.05",
+    ];
     args.extend_from_slice(SMALL);
     let o = run(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("status      complete"), "{stdout}");
-    for f in ["scenario.toml", "summary.json", "regions.csv", "fields.pvd", "maps/lambda_c.png", "maps/T_c.png", "maps/wrinkled.png"] {
+    for f in [
+        "scenario.toml",
+        "summary.json",
+        "regions.csv",
+        "fields.pvd",
+        "maps/lambda_c.png",
+        "maps/T_c.png",
+        "maps/wrinkled.png",
+    ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["status"], "complete");
-    for key in ["scenario", "t_end", "steps", "wall_s", "node_steps_per_s", "pressure_kpa", "volume_ml", "wrinkled_fraction", "equilibrium_residual", "fields", "regions"] {
+    for key in [
+        "scenario",
+        "t_end",
+        "steps",
+        "wall_s",
+        "node_steps_per_s",
+        "pressure_kpa",
+        "volume_ml",
+        "wrinkled_fraction",
+        "equilibrium_residual",
+        "fields",
+        "regions",
+    ] {
         assert!(!s[key].is_null(), "summary.json lacks {key}");
     }
     assert!(s["equilibrium_residual"].as_f64().unwrap() < 1e-6);
     assert!((s["pressure_kpa"].as_f64().unwrap() - 0.1).abs() < 1e-12);
-    for field in ["lambda_c", "lambda_l", "T_c", "T_l", "t_c", "t_l", "wrinkled"] {
+    for field in [
+        "lambda_c", "lambda_l", "T_c", "T_l", "t_c", "t_l", "wrinkled",
+    ] {
         let st = &s["fields"][field];
-        assert!(st["min"].as_f64().unwrap() <= st["mean"].as_f64().unwrap() && st["mean"].as_f64().unwrap() <= st["max"].as_f64().unwrap(), "{field}: {st}");
+        assert!(
+            st["min"].as_f64().unwrap() <= st["mean"].as_f64().unwrap()
+                && st["mean"].as_f64().unwrap() <= st["max"].as_f64().unwrap(),
+            "{field}: {st}"
+        );
     }
     assert!(s["regions"]["middle"]["lambda_c"]["mean"].as_f64().unwrap() > 1.05);
     let frames = std::fs::read_dir(out.join("fields")).unwrap().count();
@@ -69,10 +116,19 @@ fn scenarios_and_check() {
     let o = run(&["scenarios"]);
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(s.contains("inflation") && s.contains("cylinder"), "{s}");
-    let o = run(&["check", "--scenario", "inflation", "--set", "pressure.p_kpa=0.3"]);
+    let o = run(&[
+        "check",
+        "--scenario",
+        "inflation",
+        "--set",
+        "pressure.p_kpa=0.3",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let s = String::from_utf8_lossy(&o.stdout);
-    assert!(s.contains("p_kpa = 0.3") && s.contains("# ok: 64 × 64 grid"), "{s}");
+    assert!(
+        s.contains("p_kpa = 0.3") && s.contains("# ok: 64 × 64 grid"),
+        "{s}"
+    );
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> String {
@@ -110,11 +166,20 @@ fn bad_input_gets_one_line_and_exit_code_2() {
         let o = cmd.output().unwrap();
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         let line = error_line(&o);
-        assert!(line.contains(needle), "{args:?}: '{line}' does not mention '{needle}'");
+        assert!(
+            line.contains(needle),
+            "{args:?}: '{line}' does not mention '{needle}'"
+        );
     }
     // An output folder that cannot be created (a path under a regular file).
     let file = write(dir.path(), "plain", "x");
-    let o = run(&["run", "--scenario", "cylinder", "--out", &format!("{file}/sub")]);
+    let o = run(&[
+        "run",
+        "--scenario",
+        "cylinder",
+        "--out",
+        &format!("{file}/sub"),
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(error_line(&o).contains("cannot write"));
 }
@@ -126,13 +191,30 @@ fn a_run_that_goes_non_finite_fails_with_exit_1_and_says_where() {
     // A fixed step just under the limit measured at the reference state; the sudden 0.5 kPa
     // stiffens the membrane beyond it.
     let o = run(&[
-        "run", "--scenario", "cylinder", "--out", out.to_str().unwrap(),
-        "--set", "pressure.p_kpa=0.5", "--set", "pressure.ramp_s=0", "--set", "time.dt_s=3.0e-3", "--set", "output.maps=false",
+        "run",
+        "--scenario",
+        "cylinder",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "pressure.p_kpa=0.5",
+        "--set",
+        "pressure.ramp_s=0",
+        "--set",
+        "time.dt_s=3.0e-3",
+        "--set",
+        "output.maps=false",
     ]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let line = error_line(&o);
-    assert!(line.contains("non-finite") && line.contains("region 'proximal'") && line.contains("reduce time.dt_s"), "{line}");
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        line.contains("non-finite")
+            && line.contains("region 'proximal'")
+            && line.contains("reduce time.dt_s"),
+        "{line}"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["status"], "failed");
     assert!(s["reason"].as_str().unwrap().contains("non-finite"));
 }

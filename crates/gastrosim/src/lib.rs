@@ -16,8 +16,8 @@
 pub mod geometry;
 pub mod grid;
 pub mod mechanics;
-pub mod run;
 pub mod output;
+pub mod run;
 pub mod scenario;
 pub mod simulation;
 pub mod surface;

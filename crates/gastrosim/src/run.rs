@@ -122,7 +122,10 @@ pub struct Summary {
     /// Field → min/mean/max (area-weighted mean).
     pub fields: std::collections::BTreeMap<String, crate::output::summary::Stats>,
     /// Region → field → min/mean/max.
-    pub regions: std::collections::BTreeMap<String, std::collections::BTreeMap<String, crate::output::summary::Stats>>,
+    pub regions: std::collections::BTreeMap<
+        String,
+        std::collections::BTreeMap<String, crate::output::summary::Stats>,
+    >,
 }
 
 /// Everything a finished run hands back.
@@ -142,16 +145,60 @@ pub struct RunOutcome {
 
 /// The nodal fields of a state, with names and units as in the VTK arrays.
 pub fn mechanics_fields(nf: &NodeFields, surf: &ReferenceSurface, x: &[V3]) -> Vec<NamedField> {
-    let disp: Vec<f64> = x.iter().zip(&surf.x).map(|(a, b)| crate::vec3::norm(sub(*a, *b))).collect();
+    let disp: Vec<f64> = x
+        .iter()
+        .zip(&surf.x)
+        .map(|(a, b)| crate::vec3::norm(sub(*a, *b)))
+        .collect();
     vec![
-        NamedField { name: "lambda_c", unit: "1", title: "Circumferential stretch λ_c", values: nf.lambda_c.clone() },
-        NamedField { name: "lambda_l", unit: "1", title: "Longitudinal stretch λ_l", values: nf.lambda_l.clone() },
-        NamedField { name: "T_c", unit: "mN/cm", title: "Total circumferential force T_c (per reference length)", values: nf.t_nom_c.clone() },
-        NamedField { name: "T_l", unit: "mN/cm", title: "Total longitudinal force T_l (per reference length)", values: nf.t_nom_l.clone() },
-        NamedField { name: "t_c", unit: "mN/cm", title: "Circumferential force t_c (per current length)", values: nf.t_cur_c.clone() },
-        NamedField { name: "t_l", unit: "mN/cm", title: "Longitudinal force t_l (per current length)", values: nf.t_cur_l.clone() },
-        NamedField { name: "wrinkled", unit: "1", title: "Wrinkled (tension field)", values: nf.wrinkled.iter().map(|&w| w as f64).collect() },
-        NamedField { name: "displacement", unit: "cm", title: "Displacement magnitude", values: disp },
+        NamedField {
+            name: "lambda_c",
+            unit: "1",
+            title: "Circumferential stretch λ_c",
+            values: nf.lambda_c.clone(),
+        },
+        NamedField {
+            name: "lambda_l",
+            unit: "1",
+            title: "Longitudinal stretch λ_l",
+            values: nf.lambda_l.clone(),
+        },
+        NamedField {
+            name: "T_c",
+            unit: "mN/cm",
+            title: "Total circumferential force T_c (per reference length)",
+            values: nf.t_nom_c.clone(),
+        },
+        NamedField {
+            name: "T_l",
+            unit: "mN/cm",
+            title: "Total longitudinal force T_l (per reference length)",
+            values: nf.t_nom_l.clone(),
+        },
+        NamedField {
+            name: "t_c",
+            unit: "mN/cm",
+            title: "Circumferential force t_c (per current length)",
+            values: nf.t_cur_c.clone(),
+        },
+        NamedField {
+            name: "t_l",
+            unit: "mN/cm",
+            title: "Longitudinal force t_l (per current length)",
+            values: nf.t_cur_l.clone(),
+        },
+        NamedField {
+            name: "wrinkled",
+            unit: "1",
+            title: "Wrinkled (tension field)",
+            values: nf.wrinkled.iter().map(|&w| w as f64).collect(),
+        },
+        NamedField {
+            name: "displacement",
+            unit: "cm",
+            title: "Displacement magnitude",
+            values: disp,
+        },
     ]
 }
 
@@ -163,24 +210,54 @@ struct Frames {
 
 impl Frames {
     fn write(&mut self, sim: &Simulation, surf: &ReferenceSurface) -> Result<(), OutputError> {
-        let nf = sim.membrane.node_fields(&sim.x, if sim.mode == Mode::Dynamic { Some(&sim.v) } else { None });
+        let nf = sim.membrane.node_fields(
+            &sim.x,
+            if sim.mode == Mode::Dynamic {
+                Some(&sim.v)
+            } else {
+                None
+            },
+        );
         let fields = mechanics_fields(&nf, surf, &sim.x);
         let name = format!("frame_{:04}.vts", self.count);
         let path = self.dir.join("fields").join(&name);
         let t_s = units::to_seconds(sim.t);
         let region: Vec<i32> = surf.region.iter().map(|&r| r as i32).collect();
-        let disp: Vec<V3> = sim.x.iter().zip(&surf.x).map(|(a, b)| sub(*a, *b)).collect();
+        let disp: Vec<V3> = sim
+            .x
+            .iter()
+            .zip(&surf.x)
+            .map(|(a, b)| sub(*a, *b))
+            .collect();
         let mut arrays: Vec<vtk::NamedArray> = fields
             .iter()
             .filter(|f| f.name != "wrinkled" && f.name != "displacement")
-            .map(|f| vtk::NamedArray { name: f.name, data: vtk::PointArray::Scalar(&f.values) })
+            .map(|f| vtk::NamedArray {
+                name: f.name,
+                data: vtk::PointArray::Scalar(&f.values),
+            })
             .collect();
-        arrays.push(vtk::NamedArray { name: "wrinkled", data: vtk::PointArray::Int(&nf.wrinkled) });
-        arrays.push(vtk::NamedArray { name: "region", data: vtk::PointArray::Int(&region) });
-        arrays.push(vtk::NamedArray { name: "displacement", data: vtk::PointArray::Vector(&disp) });
+        arrays.push(vtk::NamedArray {
+            name: "wrinkled",
+            data: vtk::PointArray::Int(&nf.wrinkled),
+        });
+        arrays.push(vtk::NamedArray {
+            name: "region",
+            data: vtk::PointArray::Int(&region),
+        });
+        arrays.push(vtk::NamedArray {
+            name: "displacement",
+            data: vtk::PointArray::Vector(&disp),
+        });
         let g = sim.membrane.grid;
-        let io = |e: vtk::VtkError| OutputError { path: path.clone(), msg: e.to_string() };
-        std::fs::create_dir_all(self.dir.join("fields")).map_err(|e| OutputError { path: self.dir.join("fields"), msg: e.to_string() })?;
+        let io = |e: vtk::VtkError| OutputError {
+            path: path.clone(),
+            msg: e.to_string(),
+        };
+        std::fs::create_dir_all(self.dir.join("fields")).map_err(|e| OutputError {
+            path: self.dir.join("fields"),
+            msg: e.to_string(),
+        })?;
         vtk::write_vts_at(&path, Some(t_s), g.n1, g.n2, &sim.x, &arrays).map_err(io)?;
         self.pvd.push(t_s, &format!("fields/{name}")).map_err(io)?;
         self.count += 1;
@@ -190,9 +267,15 @@ impl Frames {
 
 /// Check that `out` can be created and written, before any work.
 pub fn prepare_output_dir(out: &Path) -> Result<(), OutputError> {
-    std::fs::create_dir_all(out).map_err(|e| OutputError { path: out.to_path_buf(), msg: e.to_string() })?;
+    std::fs::create_dir_all(out).map_err(|e| OutputError {
+        path: out.to_path_buf(),
+        msg: e.to_string(),
+    })?;
     let probe = out.join(".gastrosim-write-test");
-    std::fs::write(&probe, b"ok").map_err(|e| OutputError { path: out.to_path_buf(), msg: e.to_string() })?;
+    std::fs::write(&probe, b"ok").map_err(|e| OutputError {
+        path: out.to_path_buf(),
+        msg: e.to_string(),
+    })?;
     let _ = std::fs::remove_file(probe);
     Ok(())
 }
@@ -239,7 +322,11 @@ pub fn run(scn: &Scenario, out: &Path, obs: &mut dyn Observer) -> Result<RunOutc
     let ramp = sim.membrane.pressure.ramp;
     let every = resolved.output.every_s.map(|e| e * units::SECOND);
     let mut frames = if resolved.output.vtk {
-        Some(Frames { pvd: vtk::PvdCollection::new(out.join("fields.pvd")), dir: out.to_path_buf(), count: 0 })
+        Some(Frames {
+            pvd: vtk::PvdCollection::new(out.join("fields.pvd")),
+            dir: out.to_path_buf(),
+            count: 0,
+        })
     } else {
         None
     };
@@ -273,7 +360,10 @@ pub fn run(scn: &Scenario, out: &Path, obs: &mut dyn Observer) -> Result<RunOutc
         }
         if sim.steps >= max_steps {
             status = Status::Incomplete;
-            reason = Some(format!("time.max_steps = {max_steps} reached (residual {:.3e})", sim.residual));
+            reason = Some(format!(
+                "time.max_steps = {max_steps} reached (residual {:.3e})",
+                sim.residual
+            ));
             break;
         }
         if sim.mode == Mode::Dynamic && sim.t + sim.dt > t_end {
@@ -313,12 +403,28 @@ pub fn run(scn: &Scenario, out: &Path, obs: &mut dyn Observer) -> Result<RunOutc
     }
     let finite = failure.is_none();
     let nf = if finite {
-        sim.membrane.node_fields(&sim.x, if sim.mode == Mode::Dynamic { Some(&sim.v) } else { None })
+        sim.membrane.node_fields(
+            &sim.x,
+            if sim.mode == Mode::Dynamic {
+                Some(&sim.v)
+            } else {
+                None
+            },
+        )
     } else {
         NodeFields::default()
     };
-    let fields = if finite { mechanics_fields(&nf, &surf, &sim.x) } else { Vec::new() };
-    let tables = FieldTables::new(&fields, &sim.membrane.area, &surf.region, &surf.region_names);
+    let fields = if finite {
+        mechanics_fields(&nf, &surf, &sim.x)
+    } else {
+        Vec::new()
+    };
+    let tables = FieldTables::new(
+        &fields,
+        &sim.membrane.area,
+        &surf.region,
+        &surf.region_names,
+    );
     let stab: Stability = sim.stability;
     let mut units_map = std::collections::BTreeMap::new();
     for (k, u) in [
@@ -367,5 +473,11 @@ pub fn run(scn: &Scenario, out: &Path, obs: &mut dyn Observer) -> Result<RunOutc
     if resolved.output.maps {
         crate::output::write_maps(&out.join("maps"), &surf, &fields)?;
     }
-    Ok(RunOutcome { summary, surface: surf, x: sim.x.clone(), fields, out: out.to_path_buf() })
+    Ok(RunOutcome {
+        summary,
+        surface: surf,
+        x: sim.x.clone(),
+        fields,
+        out: out.to_path_buf(),
+    })
 }

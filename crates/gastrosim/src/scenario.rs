@@ -46,7 +46,15 @@ pub enum ScenarioError {
 impl From<GeometryError> for ScenarioError {
     fn from(e: GeometryError) -> Self {
         match e {
-            GeometryError::Invalid { key, value, allowed } => ScenarioError::Invalid { key, value, allowed },
+            GeometryError::Invalid {
+                key,
+                value,
+                allowed,
+            } => ScenarioError::Invalid {
+                key,
+                value,
+                allowed,
+            },
             other => ScenarioError::Invalid {
                 key: "geometry".into(),
                 value: "(the resolved surface)".into(),
@@ -259,7 +267,13 @@ pub struct PressureSpec {
 
 impl Default for PressureSpec {
     fn default() -> Self {
-        Self { law: PressureKind::Constant, p_kpa: 0.2, gamma: 1.41, v0_ml: None, ramp_s: 0.5 }
+        Self {
+            law: PressureKind::Constant,
+            p_kpa: 0.2,
+            gamma: 1.41,
+            v0_ml: None,
+            ramp_s: 0.5,
+        }
     }
 }
 
@@ -285,7 +299,10 @@ pub struct BoundarySpec {
 
 impl Default for BoundarySpec {
     fn default() -> Self {
-        Self { start: EndKind::Clamped, end: EndKind::Clamped }
+        Self {
+            start: EndKind::Clamped,
+            end: EndKind::Clamped,
+        }
     }
 }
 
@@ -321,7 +338,14 @@ pub struct TimeSpec {
 
 impl Default for TimeSpec {
     fn default() -> Self {
-        Self { mode: TimeMode::Relax, dt_s: None, safety: 0.5, t_end_s: 60.0, max_steps: 2_000_000, tolerance: 1e-6 }
+        Self {
+            mode: TimeMode::Relax,
+            dt_s: None,
+            safety: 0.5,
+            t_end_s: 60.0,
+            max_steps: 2_000_000,
+            tolerance: 1e-6,
+        }
     }
 }
 
@@ -340,14 +364,26 @@ pub struct OutputSpec {
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        Self { every_s: None, vtk: true, maps: true }
+        Self {
+            every_s: None,
+            vtk: true,
+            maps: true,
+        }
     }
 }
 
 /// Built-in scenarios: `(name, one-line description, file text)`.
 pub const BUILTINS: &[(&str, &str, &str)] = &[
-    ("inflation", "Paper §5.1: the stomach inflated to static equilibrium", include_str!("../../../scenarios/inflation.toml")),
-    ("cylinder", "A long clamped cylinder under pressure (hoop equilibrium check)", include_str!("../../../scenarios/cylinder.toml")),
+    (
+        "inflation",
+        "Paper §5.1: the stomach inflated to static equilibrium",
+        include_str!("../../../scenarios/inflation.toml"),
+    ),
+    (
+        "cylinder",
+        "A long clamped cylinder under pressure (hoop equilibrium check)",
+        include_str!("../../../scenarios/cylinder.toml"),
+    ),
 ];
 
 /// The scenario run by `gastrosim run` without arguments.
@@ -368,9 +404,18 @@ fn describe_toml_error(e: &toml::de::Error, text: &str) -> String {
 
 impl Scenario {
     /// Parse TOML text, apply `key.path=value` overrides, and validate.
-    pub fn from_toml(text: &str, source_name: Option<&str>, overrides: &[String]) -> Result<Self, ScenarioError> {
-        let parse_err = |msg: String| ScenarioError::Parse { source_name: source_name.map(str::to_string), msg };
-        let mut value: toml::Table = text.parse::<toml::Table>().map_err(|e| parse_err(describe_toml_error(&e, text)))?;
+    pub fn from_toml(
+        text: &str,
+        source_name: Option<&str>,
+        overrides: &[String],
+    ) -> Result<Self, ScenarioError> {
+        let parse_err = |msg: String| ScenarioError::Parse {
+            source_name: source_name.map(str::to_string),
+            msg,
+        };
+        let mut value: toml::Table = text
+            .parse::<toml::Table>()
+            .map_err(|e| parse_err(describe_toml_error(&e, text)))?;
         // Deserialise from text so that errors carry a position: the file itself, or (with
         // overrides) the file with the overrides applied.
         let effective = if overrides.is_empty() {
@@ -381,16 +426,23 @@ impl Scenario {
             }
             toml::to_string(&value).map_err(|e| parse_err(e.to_string()))?
         };
-        let scn: Scenario = toml::from_str(&effective).map_err(|e| parse_err(describe_toml_error(&e, &effective)))?;
+        let scn: Scenario = toml::from_str(&effective)
+            .map_err(|e| parse_err(describe_toml_error(&e, &effective)))?;
         scn.validate()?;
         Ok(scn)
     }
 
     /// A built-in scenario by name, with overrides.
     pub fn builtin(name: &str, overrides: &[String]) -> Result<Self, ScenarioError> {
-        let (_, _, text) = BUILTINS.iter().find(|(n, _, _)| *n == name).ok_or_else(|| {
-            ScenarioError::UnknownBuiltin(name.into(), BUILTINS.iter().map(|b| b.0).collect::<Vec<_>>().join(", "))
-        })?;
+        let (_, _, text) = BUILTINS
+            .iter()
+            .find(|(n, _, _)| *n == name)
+            .ok_or_else(|| {
+                ScenarioError::UnknownBuiltin(
+                    name.into(),
+                    BUILTINS.iter().map(|b| b.0).collect::<Vec<_>>().join(", "),
+                )
+            })?;
         Self::from_toml(text, Some(name), overrides)
     }
 
@@ -415,10 +467,18 @@ impl Scenario {
         match m.law {
             LawKind::Miftahof => {
                 if m.c3 * m.c3 >= m.c1 * m.c2 && (m.c1 > 0.0 || m.c2 > 0.0) {
-                    return Err(invalid("material.c3", m.c3, format!("must satisfy c3² < c1·c2 = {} (convexity)", m.c1 * m.c2)));
+                    return Err(invalid(
+                        "material.c3",
+                        m.c3,
+                        format!("must satisfy c3² < c1·c2 = {} (convexity)", m.c1 * m.c2),
+                    ));
                 }
                 if m.c6 * m.c6 > m.c4 * m.c5 {
-                    return Err(invalid("material.c6", m.c6, format!("must satisfy c6² ≤ c4·c5 = {} (convexity)", m.c4 * m.c5)));
+                    return Err(invalid(
+                        "material.c6",
+                        m.c6,
+                        format!("must satisfy c6² ≤ c4·c5 = {} (convexity)", m.c4 * m.c5),
+                    ));
                 }
                 if m.c1 + m.c14 * m.c4 <= 0.0 || m.c2 + m.c14 * m.c5 <= 0.0 {
                     return Err(invalid("material.c1", m.c1, "the law needs a positive stiffness in both fibre directions (c1 + c14·c4 > 0 and c2 + c14·c5 > 0)".into()));
@@ -427,14 +487,22 @@ impl Scenario {
             LawKind::NeoHookean => {
                 finite_gt("material.mu_h", m.mu_h, 0.0)?;
                 if m.wrinkling != WrinklingKind::None {
-                    return Err(invalid("material.wrinkling", "tension-field", "the neo-Hookean law supports only wrinkling = \"none\"".into()));
+                    return Err(invalid(
+                        "material.wrinkling",
+                        "tension-field",
+                        "the neo-Hookean law supports only wrinkling = \"none\"".into(),
+                    ));
                 }
             }
         }
         let p = &self.pressure;
         finite_ge("pressure.p_kpa", p.p_kpa, 0.0)?;
         if !(p.gamma.is_finite() && p.gamma >= 1.0 && p.gamma <= 3.0) {
-            return Err(invalid("pressure.gamma", p.gamma, "must be in [1, 3]".into()));
+            return Err(invalid(
+                "pressure.gamma",
+                p.gamma,
+                "must be in [1, 3]".into(),
+            ));
         }
         finite_ge("pressure.ramp_s", p.ramp_s, 0.0)?;
         if let Some(v) = p.v0_ml {
@@ -443,12 +511,20 @@ impl Scenario {
         let g = &self.grid;
         if let Some(a) = g.around {
             if !(Grid::MIN_AROUND..=8192).contains(&a) {
-                return Err(invalid("grid.around", a, format!("must be in [{}, 8192]", Grid::MIN_AROUND)));
+                return Err(invalid(
+                    "grid.around",
+                    a,
+                    format!("must be in [{}, 8192]", Grid::MIN_AROUND),
+                ));
             }
         }
         if let Some(a) = g.along {
             if !(Grid::MIN_ALONG..=8192).contains(&a) {
-                return Err(invalid("grid.along", a, format!("must be in [{}, 8192]", Grid::MIN_ALONG)));
+                return Err(invalid(
+                    "grid.along",
+                    a,
+                    format!("must be in [{}, 8192]", Grid::MIN_ALONG),
+                ));
             }
         }
         if let Some(h) = g.spacing_cm {
@@ -471,7 +547,13 @@ impl Scenario {
         }
         let geo = &self.geometry;
         let need = |key: &str, v: Option<f64>| -> Result<f64, ScenarioError> {
-            v.ok_or_else(|| invalid(&format!("geometry.{key}"), "(missing)", format!("required for kind = \"{}\"", kind_name(geo.kind))))
+            v.ok_or_else(|| {
+                invalid(
+                    &format!("geometry.{key}"),
+                    "(missing)",
+                    format!("required for kind = \"{}\"", kind_name(geo.kind)),
+                )
+            })
         };
         match geo.kind {
             GeometryKind::Cylinder => {
@@ -483,29 +565,49 @@ impl Scenario {
                 finite_gt("geometry.radius_cm", r, 0.0)?;
                 let o = need("opening_radius_cm", geo.opening_radius_cm)?;
                 if !(o > 0.0 && o < r) {
-                    return Err(invalid("geometry.opening_radius_cm", o, format!("must be in (0, radius_cm = {r})")));
+                    return Err(invalid(
+                        "geometry.opening_radius_cm",
+                        o,
+                        format!("must be in (0, radius_cm = {r})"),
+                    ));
                 }
             }
             GeometryKind::Revolution => {
                 if geo.profile_cm.is_none() {
-                    return Err(invalid("geometry.profile_cm", "(missing)", "required for kind = \"revolution\"".into()));
+                    return Err(invalid(
+                        "geometry.profile_cm",
+                        "(missing)",
+                        "required for kind = \"revolution\"".into(),
+                    ));
                 }
             }
             GeometryKind::Stomach => {}
         }
         if let Some(bands) = &geo.bands {
             if bands.is_empty() {
-                return Err(invalid("geometry.bands", "[]", "needs at least one band".into()));
+                return Err(invalid(
+                    "geometry.bands",
+                    "[]",
+                    "needs at least one band".into(),
+                ));
             }
             let mut prev = 0.0;
             for (k, b) in bands.iter().enumerate() {
                 if !(b.upto > prev && b.upto <= 1.0) {
-                    return Err(invalid(&format!("geometry.bands[{k}].upto"), b.upto, format!("must increase and lie in ({prev}, 1]")));
+                    return Err(invalid(
+                        &format!("geometry.bands[{k}].upto"),
+                        b.upto,
+                        format!("must increase and lie in ({prev}, 1]"),
+                    ));
                 }
                 prev = b.upto;
             }
             if (prev - 1.0).abs() > 1e-12 {
-                return Err(invalid("geometry.bands", prev, "the last band must end at upto = 1".into()));
+                return Err(invalid(
+                    "geometry.bands",
+                    prev,
+                    "the last band must end at upto = 1".into(),
+                ));
             }
         }
         Ok(())
@@ -531,7 +633,11 @@ impl Scenario {
         }
         let (n1, n2) = (n1.unwrap_or(64), n2.unwrap_or(64));
         if n1 > 8192 || n2 > 8192 {
-            return Err(invalid("grid.spacing_cm", g.spacing_cm.unwrap_or(0.0), format!("gives a {n1} × {n2} grid; at most 8192 per direction")));
+            return Err(invalid(
+                "grid.spacing_cm",
+                g.spacing_cm.unwrap_or(0.0),
+                format!("gives a {n1} × {n2} grid; at most 8192 per direction"),
+            ));
         }
         Ok(Grid::new(n1, n2))
     }
@@ -540,37 +646,66 @@ impl Scenario {
     pub fn resolved(&self) -> Result<Scenario, ScenarioError> {
         let g = self.resolved_grid()?;
         let mut s = self.clone();
-        s.grid = GridSpec { around: Some(g.n1), along: Some(g.n2), spacing_cm: self.grid.spacing_cm };
+        s.grid = GridSpec {
+            around: Some(g.n1),
+            along: Some(g.n2),
+            spacing_cm: self.grid.spacing_cm,
+        };
         Ok(s)
     }
 
     fn surface_on(&self, grid: Grid) -> Result<ReferenceSurface, ScenarioError> {
         let geo = &self.geometry;
         let bands: Vec<Band> = match &geo.bands {
-            Some(b) => b.iter().map(|b| Band { name: b.name.clone(), upto: b.upto }).collect(),
+            Some(b) => b
+                .iter()
+                .map(|b| Band {
+                    name: b.name.clone(),
+                    upto: b.upto,
+                })
+                .collect(),
             None if geo.kind == GeometryKind::Stomach => stomach_bands(),
             None => geometry::thirds(),
         };
-        let sides = if geo.quadrants.unwrap_or(geo.kind == GeometryKind::Stomach) { Sides::Quadrants } else { Sides::None };
+        let sides = if geo.quadrants.unwrap_or(geo.kind == GeometryKind::Stomach) {
+            Sides::Quadrants
+        } else {
+            Sides::None
+        };
         let s = match geo.kind {
             GeometryKind::Cylinder => geometry::build(
-                &geometry::Cylinder { radius: geo.radius_cm.unwrap_or(1.0), length: geo.length_cm.unwrap_or(1.0) },
+                &geometry::Cylinder {
+                    radius: geo.radius_cm.unwrap_or(1.0),
+                    length: geo.length_cm.unwrap_or(1.0),
+                },
                 grid,
                 &bands,
                 sides,
             )?,
             GeometryKind::Sphere => geometry::build(
-                &geometry::Sphere { radius: geo.radius_cm.unwrap_or(1.0), opening: geo.opening_radius_cm.unwrap_or(0.5) },
+                &geometry::Sphere {
+                    radius: geo.radius_cm.unwrap_or(1.0),
+                    opening: geo.opening_radius_cm.unwrap_or(0.5),
+                },
                 grid,
                 &bands,
                 sides,
             )?,
             GeometryKind::Revolution => {
-                let prof = geo.profile_cm.clone().unwrap_or_default().into_iter().map(|p| (p[0], p[1])).collect();
+                let prof = geo
+                    .profile_cm
+                    .clone()
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(|p| (p[0], p[1]))
+                    .collect();
                 geometry::build(&geometry::Revolution::new(prof)?, grid, &bands, sides)?
             }
             GeometryKind::Stomach => {
-                let nodes = geo.nodes_mm.clone().unwrap_or_else(|| geometry::DEFAULT_STOMACH_NODES_MM.to_vec());
+                let nodes = geo
+                    .nodes_mm
+                    .clone()
+                    .unwrap_or_else(|| geometry::DEFAULT_STOMACH_NODES_MM.to_vec());
                 geometry::build(&geometry::StomachShape::new(&nodes)?, grid, &bands, sides)?
             }
         };
@@ -612,11 +747,16 @@ impl Scenario {
             self.material.rho0_g_per_cm2 * units::G_PER_CM2,
             self.material.k_mn_s_per_cm * units::MN_S_PER_CM,
             [end(self.boundary.start), end(self.boundary.end)],
-            Pressure { law: PressureLaw::Constant { p: 0.0 }, ramp: p.ramp_s * units::SECOND },
+            Pressure {
+                law: PressureLaw::Constant { p: 0.0 },
+                ramp: p.ramp_s * units::SECOND,
+            },
         );
         let v_ref = mem.volume(&surf.x);
         mem.pressure.law = match p.law {
-            PressureKind::Constant => PressureLaw::Constant { p: p.p_kpa * units::KPA },
+            PressureKind::Constant => PressureLaw::Constant {
+                p: p.p_kpa * units::KPA,
+            },
             PressureKind::Adiabatic => PressureLaw::Adiabatic {
                 p0: p.p_kpa * units::KPA,
                 v0: p.v0_ml.map(|v| v / units::ML).unwrap_or(v_ref),
@@ -629,10 +769,19 @@ impl Scenario {
 
 /// Default stomach bands (fractions of the centreline length from the cardia).
 pub fn stomach_bands() -> Vec<Band> {
-    [("cardia", 0.10), ("fundus", 0.30), ("body", 0.66), ("antrum", 0.92), ("pylorus", 1.0)]
-        .iter()
-        .map(|(n, u)| Band { name: n.to_string(), upto: *u })
-        .collect()
+    [
+        ("cardia", 0.10),
+        ("fundus", 0.30),
+        ("body", 0.66),
+        ("antrum", 0.92),
+        ("pylorus", 1.0),
+    ]
+    .iter()
+    .map(|(n, u)| Band {
+        name: n.to_string(),
+        upto: *u,
+    })
+    .collect()
 }
 
 fn kind_name(k: GeometryKind) -> &'static str {
@@ -649,7 +798,9 @@ fn extents(s: &ReferenceSurface) -> (f64, f64) {
     let g = s.grid;
     let mut circ: f64 = 0.0;
     for j in 0..g.n2 {
-        let c: f64 = (0..g.n1).map(|i| crate::vec3::norm(crate::vec3::sub(s.x[g.idx(i + 1, j)], s.x[g.idx(i, j)]))).sum();
+        let c: f64 = (0..g.n1)
+            .map(|i| crate::vec3::norm(crate::vec3::sub(s.x[g.idx(i + 1, j)], s.x[g.idx(i, j)])))
+            .sum();
         circ = circ.max(c);
     }
     let mut mer = 0.0;
@@ -662,7 +813,11 @@ fn extents(s: &ReferenceSurface) -> (f64, f64) {
 }
 
 fn invalid(key: &str, value: impl std::fmt::Display, allowed: String) -> ScenarioError {
-    ScenarioError::Invalid { key: key.into(), value: value.to_string(), allowed }
+    ScenarioError::Invalid {
+        key: key.into(),
+        value: value.to_string(),
+        allowed,
+    }
 }
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() {
@@ -689,8 +844,13 @@ fn finite_gt(key: &str, v: f64, lo: f64) -> Result<(), ScenarioError> {
 /// Apply one `a.b.c=value` override to a TOML table. The value is parsed as a TOML value
 /// (number, bool, array, quoted string); a bare word is taken as a string.
 pub fn apply_override(root: &mut toml::Table, arg: &str) -> Result<(), ScenarioError> {
-    let err = |why: &str| ScenarioError::Override { arg: arg.into(), why: why.into() };
-    let (path, raw) = arg.split_once('=').ok_or_else(|| err("expected key.path=value"))?;
+    let err = |why: &str| ScenarioError::Override {
+        arg: arg.into(),
+        why: why.into(),
+    };
+    let (path, raw) = arg
+        .split_once('=')
+        .ok_or_else(|| err("expected key.path=value"))?;
     let path = path.trim();
     if path.is_empty() || path.split('.').any(|p| p.trim().is_empty()) {
         return Err(err("empty key"));
@@ -703,8 +863,12 @@ pub fn apply_override(root: &mut toml::Table, arg: &str) -> Result<(), ScenarioE
     let keys: Vec<&str> = path.split('.').map(str::trim).collect();
     let mut table = root;
     for k in &keys[..keys.len() - 1] {
-        let entry = table.entry(k.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        table = entry.as_table_mut().ok_or_else(|| err(&format!("'{k}' is not a table")))?;
+        let entry = table
+            .entry(k.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = entry
+            .as_table_mut()
+            .ok_or_else(|| err(&format!("'{k}' is not a table")))?;
     }
     table.insert(keys[keys.len() - 1].to_string(), value);
     Ok(())
@@ -735,7 +899,8 @@ mod tests {
         assert!(e.to_string().contains("p_kpa"), "{e}");
         let e = Scenario::builtin("cylinder", &["time.dt_s=nan".into()]).unwrap_err();
         assert!(e.to_string().contains("time.dt_s"), "{e}");
-        let e = Scenario::from_toml("name = \"x\"\n[geometry]\nkind = \"cylinder\"\n", None, &[]).unwrap_err();
+        let e = Scenario::from_toml("name = \"x\"\n[geometry]\nkind = \"cylinder\"\n", None, &[])
+            .unwrap_err();
         assert!(e.to_string().contains("geometry.radius_cm"), "{e}");
         let e = Scenario::from_toml("name = [", Some("bad.toml"), &[]).unwrap_err();
         assert!(e.to_string().starts_with("scenario bad.toml"), "{e}");
@@ -743,7 +908,11 @@ mod tests {
 
     #[test]
     fn overrides_set_nested_values() {
-        let s = Scenario::builtin("cylinder", &["grid.around=24".into(), "pressure.law=adiabatic".into()]).unwrap();
+        let s = Scenario::builtin(
+            "cylinder",
+            &["grid.around=24".into(), "pressure.law=adiabatic".into()],
+        )
+        .unwrap();
         assert_eq!(s.grid.around, Some(24));
         assert_eq!(s.pressure.law, PressureKind::Adiabatic);
     }
@@ -752,11 +921,21 @@ mod tests {
     fn spacing_sets_the_grid() {
         let s = Scenario::builtin("cylinder", &[]).unwrap();
         let mut s2 = s.clone();
-        s2.grid = GridSpec { around: None, along: None, spacing_cm: Some(0.5) };
+        s2.grid = GridSpec {
+            around: None,
+            along: None,
+            spacing_cm: Some(0.5),
+        };
         let g = s2.resolved_grid().unwrap();
         let r = s.geometry.radius_cm.unwrap();
         let l = s.geometry.length_cm.unwrap();
-        assert_eq!(g.n1, ((2.0 * std::f64::consts::PI * r * (std::f64::consts::PI / 96.0).sin() / (std::f64::consts::PI / 96.0)) / 0.5).ceil() as usize);
+        assert_eq!(
+            g.n1,
+            ((2.0 * std::f64::consts::PI * r * (std::f64::consts::PI / 96.0).sin()
+                / (std::f64::consts::PI / 96.0))
+                / 0.5)
+                .ceil() as usize
+        );
         assert_eq!(g.n2, (l / 0.5).ceil() as usize + 1);
     }
 }

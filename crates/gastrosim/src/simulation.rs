@@ -152,7 +152,13 @@ impl Simulation {
         let g = membrane.grid;
         let n = g.nodes();
         let inv_mass = (0..n)
-            .map(|k| if membrane.is_fixed(k) || membrane.mass[k] <= 0.0 { 0.0 } else { 1.0 / membrane.mass[k] })
+            .map(|k| {
+                if membrane.is_fixed(k) || membrane.mass[k] <= 0.0 {
+                    0.0
+                } else {
+                    1.0 / membrane.mass[k]
+                }
+            })
             .collect();
         let mut sim = Self {
             x: x0,
@@ -163,7 +169,11 @@ impl Simulation {
             mode,
             auto_safety: if dt.is_none() { Some(safety) } else { None },
             recheck_every: 50,
-            stability: Stability { omega_max: 0.0, damping_max: 0.0, dt_max: 0.0 },
+            stability: Stability {
+                omega_max: 0.0,
+                damping_max: 0.0,
+                dt_max: 0.0,
+            },
             info: ForceInfo::default(),
             residual: f64::INFINITY,
             kinetic: 0.0,
@@ -202,7 +212,11 @@ impl Simulation {
     }
 
     fn evaluate(&mut self) {
-        let v = if self.velocity_arg() { Some(&self.v[..]) } else { None };
+        let v = if self.velocity_arg() {
+            Some(&self.v[..])
+        } else {
+            None
+        };
         self.info = self.membrane.forces(&self.x, v, self.t, &mut self.ws);
     }
 
@@ -237,7 +251,11 @@ impl Simulation {
                 s ^= s >> 29;
                 *c = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
             }
-            *ui = if self.inv_mass[k] > 0.0 { self.membrane.constrain(k, r) } else { [0.0; 3] };
+            *ui = if self.inv_mass[k] > 0.0 {
+                self.membrane.constrain(k, r)
+            } else {
+                [0.0; 3]
+            };
         }
         let scale_len = {
             let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
@@ -251,10 +269,22 @@ impl Simulation {
         };
         self.membrane.forces(&self.x, None, t, &mut self.ws);
         f0.copy_from_slice(&self.ws.force);
-        let power = |sim_mem: &Membrane, ws: &mut Workspace, x: &[V3], u: &mut Vec<V3>, xp: &mut Vec<V3>, f0: &[V3], inv_mass: &[f64], velocity: Option<&[V3]>, iterations: usize| -> f64 {
+        let power = |sim_mem: &Membrane,
+                     ws: &mut Workspace,
+                     x: &[V3],
+                     u: &mut Vec<V3>,
+                     xp: &mut Vec<V3>,
+                     f0: &[V3],
+                     inv_mass: &[f64],
+                     velocity: Option<&[V3]>,
+                     iterations: usize|
+         -> f64 {
             let mut lam: f64 = 0.0;
             for _ in 0..iterations {
-                let umax = u.iter().map(|a| a.iter().fold(0.0f64, |m, c| m.max(c.abs()))).fold(0.0, f64::max);
+                let umax = u
+                    .iter()
+                    .map(|a| a.iter().fold(0.0f64, |m, c| m.max(c.abs())))
+                    .fold(0.0, f64::max);
                 if umax == 0.0 {
                     return 0.0;
                 }
@@ -298,10 +328,21 @@ impl Simulation {
             }
             lam
         };
-        let lam_k = power(&self.membrane, &mut self.ws, &self.x, u, xp, f0, &self.inv_mass, None, iterations);
+        let lam_k = power(
+            &self.membrane,
+            &mut self.ws,
+            &self.x,
+            u,
+            xp,
+            f0,
+            &self.inv_mass,
+            None,
+            iterations,
+        );
         let mut damping = 0.0;
         if viscous {
-            self.membrane.forces(&self.x, Some(&self.v), t, &mut self.ws);
+            self.membrane
+                .forces(&self.x, Some(&self.v), t, &mut self.ws);
             f0.copy_from_slice(&self.ws.force);
             // The damping operator has its own dominant vector: keep it in a scratch slot.
             let [_, xp, f0] = &mut self.scratch;
@@ -310,15 +351,33 @@ impl Simulation {
                 uc.clear();
                 uc.extend((0..n).map(|k| {
                     let s = ((k * 7919) % 1000) as f64 / 1000.0 - 0.5;
-                    if self.inv_mass[k] > 0.0 { self.membrane.constrain(k, [s, -0.7 * s, 0.3]) } else { [0.0; 3] }
+                    if self.inv_mass[k] > 0.0 {
+                        self.membrane.constrain(k, [s, -0.7 * s, 0.3])
+                    } else {
+                        [0.0; 3]
+                    }
                 }));
             }
-            damping = power(&self.membrane, &mut self.ws, &self.x, uc, xp, f0, &self.inv_mass, Some(&self.v), iterations);
+            damping = power(
+                &self.membrane,
+                &mut self.ws,
+                &self.x,
+                uc,
+                xp,
+                f0,
+                &self.inv_mass,
+                Some(&self.v),
+                iterations,
+            );
         }
         // Power iteration approaches the extreme eigenvalue from below: add a 5 % margin.
         let omega = 1.05 * lam_k.sqrt();
         let c = 1.05 * damping;
-        let xi = if omega > 0.0 { c / (2.0 * omega) } else { f64::INFINITY };
+        let xi = if omega > 0.0 {
+            c / (2.0 * omega)
+        } else {
+            f64::INFINITY
+        };
         let dt_max = if omega > 0.0 {
             2.0 / omega * ((1.0 + xi * xi).sqrt() - xi)
         } else if c > 0.0 {
@@ -328,13 +387,17 @@ impl Simulation {
         };
         // Restore the workspace to the current state.
         self.evaluate();
-        Stability { omega_max: omega, damping_max: c, dt_max }
+        Stability {
+            omega_max: omega,
+            damping_max: c,
+            dt_max,
+        }
     }
 
     /// Advance one step.
     pub fn step(&mut self) -> Result<(), SimError> {
         if let Some(safety) = self.auto_safety {
-            if self.steps > 0 && self.steps % self.recheck_every == 0 {
+            if self.steps > 0 && self.steps.is_multiple_of(self.recheck_every) {
                 self.stability = self.measure_stability(self.t);
                 self.dt = safety * self.stability.dt_max;
             }
@@ -343,11 +406,14 @@ impl Simulation {
         let h = 0.5 * dt;
         {
             let (x, v, f, im) = (&mut self.x, &mut self.v, &self.ws.force, &self.inv_mass);
-            x.par_iter_mut().zip(v.par_iter_mut()).enumerate().for_each(|(k, (xk, vk))| {
-                let a = im[k];
-                *vk = crate::vec3::axpy(*vk, h * a, f[k]);
-                *xk = crate::vec3::axpy(*xk, dt, *vk);
-            });
+            x.par_iter_mut()
+                .zip(v.par_iter_mut())
+                .enumerate()
+                .for_each(|(k, (xk, vk))| {
+                    let a = im[k];
+                    *vk = crate::vec3::axpy(*vk, h * a, f[k]);
+                    *xk = crate::vec3::axpy(*xk, dt, *vk);
+                });
         }
         self.t += dt;
         self.evaluate();
@@ -357,18 +423,21 @@ impl Simulation {
         {
             let (v, f, im) = (&mut self.v, &self.ws.force, &self.inv_mass);
             let n1 = self.membrane.grid.n1;
-            v.par_chunks_mut(n1).zip(self.row.par_iter_mut()).enumerate().for_each(|(j, (vr, r))| {
-                let mut ke = 0.0;
-                for (i, vk) in vr.iter_mut().enumerate() {
-                    let k = i + n1 * j;
-                    let a = im[k];
-                    *vk = crate::vec3::axpy(*vk, h * a, f[k]);
-                    if a > 0.0 {
-                        ke += 0.5 * dot(*vk, *vk) / a;
+            v.par_chunks_mut(n1)
+                .zip(self.row.par_iter_mut())
+                .enumerate()
+                .for_each(|(j, (vr, r))| {
+                    let mut ke = 0.0;
+                    for (i, vk) in vr.iter_mut().enumerate() {
+                        let k = i + n1 * j;
+                        let a = im[k];
+                        *vk = crate::vec3::axpy(*vk, h * a, f[k]);
+                        if a > 0.0 {
+                            ke += 0.5 * dot(*vk, *vk) / a;
+                        }
                     }
-                }
-                r[0] = ke;
-            });
+                    r[0] = ke;
+                });
         }
         self.steps += 1;
         let ke: f64 = self.row.iter().map(|r| r[0]).sum();
@@ -404,17 +473,36 @@ impl Simulation {
             r[1] = a;
             r[2] = b;
         });
-        let (a, b) = self.row.iter().fold((0.0, 0.0), |(a, b), r| (a + r[1], b + r[2]));
-        self.residual = if b > 0.0 { (a / b).sqrt() } else if a == 0.0 { 0.0 } else { f64::INFINITY };
+        let (a, b) = self
+            .row
+            .iter()
+            .fold((0.0, 0.0), |(a, b), r| (a + r[1], b + r[2]));
+        self.residual = if b > 0.0 {
+            (a / b).sqrt()
+        } else if a == 0.0 {
+            0.0
+        } else {
+            f64::INFINITY
+        };
         self.residual
     }
 
     /// The energy budget of the current state.
     pub fn energy(&self) -> Energy {
         let ke: f64 = (0..self.x.len())
-            .map(|k| if self.inv_mass[k] > 0.0 { 0.5 * dot(self.v[k], self.v[k]) / self.inv_mass[k] } else { 0.0 })
+            .map(|k| {
+                if self.inv_mass[k] > 0.0 {
+                    0.5 * dot(self.v[k], self.v[k]) / self.inv_mass[k]
+                } else {
+                    0.0
+                }
+            })
             .sum();
-        Energy { kinetic: ke, elastic: self.info.elastic_energy, pressure: self.membrane.pressure.potential(self.info.volume) }
+        Energy {
+            kinetic: ke,
+            elastic: self.info.elastic_energy,
+            pressure: self.membrane.pressure.potential(self.info.volume),
+        }
     }
 
     fn non_finite(&self) -> SimError {
@@ -430,11 +518,23 @@ impl Simulation {
             ("energy", 0)
         };
         let (i, j) = g.ij(k);
-        let region = self.region_names.get(*self.region_of.get(k).unwrap_or(&0) as usize).cloned().unwrap_or_default();
+        let region = self
+            .region_names
+            .get(*self.region_of.get(k).unwrap_or(&0) as usize)
+            .cloned()
+            .unwrap_or_default();
         let remedy = match self.auto_safety {
             Some(_) => format!("the automatic step {:.3e} s was too large for the state reached; lower time.safety (measured limit {:.3e} s)", crate::units::to_seconds(self.dt), crate::units::to_seconds(self.stability.dt_max)),
             None => format!("reduce time.dt_s (now {:.3e} s; limit measured at start {:.3e} s) or omit it for the automatic step", crate::units::to_seconds(self.dt), crate::units::to_seconds(self.stability.dt_max)),
         };
-        SimError::NonFinite { t_s: crate::units::to_seconds(self.t), step: self.steps + 1, field: field.into(), i, j, region, remedy }
+        SimError::NonFinite {
+            t_s: crate::units::to_seconds(self.t),
+            step: self.steps + 1,
+            field: field.into(),
+            i,
+            j,
+            region,
+            remedy,
+        }
     }
 }

@@ -44,14 +44,24 @@ impl RefCorner {
         let a11 = crate::vec3::dot(c, c);
         let a22 = crate::vec3::dot(l, l);
         let a12 = crate::vec3::dot(c, l);
-        Self { a11, a22, a12, sqrt_a: (a11 * a22 - a12 * a12).max(0.0).sqrt() }
+        Self {
+            a11,
+            a22,
+            a12,
+            sqrt_a: (a11 * a22 - a12 * a12).max(0.0).sqrt(),
+        }
     }
 }
 
 /// The four edges `[c0, c1, l0, l1]` of a cell with nodes `[p00, p10, p01, p11]`.
 #[inline(always)]
 pub fn cell_edges(p: &[V3; 4]) -> [V3; 4] {
-    [sub(p[1], p[0]), sub(p[3], p[2]), sub(p[2], p[0]), sub(p[3], p[1])]
+    [
+        sub(p[1], p[0]),
+        sub(p[3], p[2]),
+        sub(p[2], p[0]),
+        sub(p[3], p[1]),
+    ]
 }
 
 /// Corner `q` → (index of its circumferential edge in `[c0, c1]`, index of its longitudinal
@@ -113,18 +123,40 @@ pub fn quad_volume_grad(p: &[V3; 4]) -> (f64, [V3; 4]) {
     let t1 = det(p00, p10, p11) + det(p00, p11, p01);
     let t2 = det(p00, p10, p01) + det(p10, p11, p01);
     let s = 1.0 / 12.0;
-    let g00 = crate::vec3::add(crate::vec3::add(cross(p10, p11), cross(p11, p01)), cross(p10, p01));
-    let g10 = crate::vec3::add(crate::vec3::add(cross(p11, p00), cross(p01, p00)), cross(p11, p01));
-    let g01 = crate::vec3::add(crate::vec3::add(cross(p00, p11), cross(p00, p10)), cross(p10, p11));
-    let g11 = crate::vec3::add(crate::vec3::add(cross(p00, p10), cross(p01, p00)), cross(p01, p10));
-    ((t1 + t2) * s, [scale(s, g00), scale(s, g10), scale(s, g01), scale(s, g11)])
+    let g00 = crate::vec3::add(
+        crate::vec3::add(cross(p10, p11), cross(p11, p01)),
+        cross(p10, p01),
+    );
+    let g10 = crate::vec3::add(
+        crate::vec3::add(cross(p11, p00), cross(p01, p00)),
+        cross(p11, p01),
+    );
+    let g01 = crate::vec3::add(
+        crate::vec3::add(cross(p00, p11), cross(p00, p10)),
+        cross(p10, p11),
+    );
+    let g11 = crate::vec3::add(
+        crate::vec3::add(cross(p00, p10), cross(p01, p00)),
+        cross(p01, p10),
+    );
+    (
+        (t1 + t2) * s,
+        [scale(s, g00), scale(s, g10), scale(s, g01), scale(s, g11)],
+    )
 }
 
 /// Signed volume of the flat fan over end ring `ring` (0 = start, closed as
 /// (c, q_{i+1}, q_i); otherwise the end, closed as (c, q_i, q_{i+1})), relative to the
 /// origin, and `sign` × its gradient with respect to the ring nodes added into `grad`
 /// (indexed by node, only the ring's entries are touched).
-pub fn cap_volume_grad(grid: &Grid, x: &[V3], origin: V3, start: bool, sign: f64, grad: &mut [V3]) -> f64 {
+pub fn cap_volume_grad(
+    grid: &Grid,
+    x: &[V3],
+    origin: V3,
+    start: bool,
+    sign: f64,
+    grad: &mut [V3],
+) -> f64 {
     let n1 = grid.n1;
     let j = if start { 0 } else { grid.n2 - 1 };
     let q = |i: usize| sub(x[grid.idx(i, j)], origin);
@@ -136,12 +168,22 @@ pub fn cap_volume_grad(grid: &Grid, x: &[V3], origin: V3, start: bool, sign: f64
     let mut v = 0.0;
     let mut gc = [0.0; 3];
     for i in 0..n1 {
-        let (a, b) = if start { (q(i + 1), q(i)) } else { (q(i), q(i + 1)) };
+        let (a, b) = if start {
+            (q(i + 1), q(i))
+        } else {
+            (q(i), q(i + 1))
+        };
         v += det(c, a, b);
         add_to(&mut gc, cross(a, b));
         // d det(c,a,b)/da = b × c ; d/db = c × a
-        add_to(&mut grad[grid.idx(if start { i + 1 } else { i }, j)], scale(sign / 6.0, cross(b, c)));
-        add_to(&mut grad[grid.idx(if start { i } else { i + 1 }, j)], scale(sign / 6.0, cross(c, a)));
+        add_to(
+            &mut grad[grid.idx(if start { i + 1 } else { i }, j)],
+            scale(sign / 6.0, cross(b, c)),
+        );
+        add_to(
+            &mut grad[grid.idx(if start { i } else { i + 1 }, j)],
+            scale(sign / 6.0, cross(c, a)),
+        );
     }
     let gc = scale(sign / (6.0 * n1 as f64), gc);
     for i in 0..n1 {
@@ -203,17 +245,25 @@ mod tests {
     #[test]
     fn volume_gradient_matches_finite_differences() {
         let g = Grid::new(9, 6);
-        let s = build(&Sphere { radius: 2.0, opening: 0.7 }, g, &thirds(), Sides::None).unwrap();
+        let s = build(
+            &Sphere {
+                radius: 2.0,
+                opening: 0.7,
+            },
+            g,
+            &thirds(),
+            Sides::None,
+        )
+        .unwrap();
         // Perturb so that nothing is symmetric.
-        let x: Vec<V3> = s
-            .x
-            .iter()
-            .enumerate()
-            .map(|(k, p)| {
-                let f = (k as f64 * 0.37).sin() * 0.05;
-                [p[0] + f, p[1] - 0.5 * f, p[2] + 0.3 * f]
-            })
-            .collect();
+        let x: Vec<V3> =
+            s.x.iter()
+                .enumerate()
+                .map(|(k, p)| {
+                    let f = (k as f64 * 0.37).sin() * 0.05;
+                    [p[0] + f, p[1] - 0.5 * f, p[2] + 0.3 * f]
+                })
+                .collect();
         let o = [0.1, -0.2, 0.3];
         let (_, grad) = enclosed_volume_grad(g, &x, o);
         let h = 1e-6;
@@ -224,7 +274,8 @@ mod tests {
                 xp[k][d] += h;
                 let mut xm = x.clone();
                 xm[k][d] -= h;
-                let fd = (enclosed_volume_grad(g, &xp, o).0 - enclosed_volume_grad(g, &xm, o).0) / (2.0 * h);
+                let fd = (enclosed_volume_grad(g, &xp, o).0 - enclosed_volume_grad(g, &xm, o).0)
+                    / (2.0 * h);
                 worst = worst.max((fd - grad[k][d]).abs());
             }
         }
@@ -234,7 +285,16 @@ mod tests {
     #[test]
     fn volume_is_translation_invariant_and_exact_for_cylinder_prism() {
         let g = Grid::new(12, 5);
-        let s = build(&Cylinder { radius: 1.5, length: 4.0 }, g, &thirds(), Sides::None).unwrap();
+        let s = build(
+            &Cylinder {
+                radius: 1.5,
+                length: 4.0,
+            },
+            g,
+            &thirds(),
+            Sides::None,
+        )
+        .unwrap();
         let (v1, _) = enclosed_volume_grad(g, &s.x, [0.0; 3]);
         let (v2, _) = enclosed_volume_grad(g, &s.x, [3.0, -7.0, 11.0]);
         assert!((v1 - v2).abs() < 1e-11 * v1.abs());

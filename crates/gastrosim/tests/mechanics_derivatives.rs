@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)]
 //! Nodal forces are minus the gradient of the discrete potential (elastic + pressure), checked
 //! against central finite differences, for both material laws and with wrinkling active.
 
@@ -13,22 +14,49 @@ fn perturbed(x: &[V3], amp: f64) -> Vec<V3> {
         .map(|(k, p)| {
             let s = (k as f64 * 0.731).sin();
             let c = (k as f64 * 1.37).cos();
-            [p[0] * (1.0 + amp * s), p[1] * (1.0 + amp * c), p[2] + amp * (s - c)]
+            [
+                p[0] * (1.0 + amp * s),
+                p[1] * (1.0 + amp * c),
+                p[2] + amp * (s - c),
+            ]
         })
         .collect()
 }
 
 fn check(law: Law, pressure: PressureLaw, amp: f64) -> (f64, f64) {
     let g = Grid::new(10, 7);
-    let surf = build(&Sphere { radius: 3.0, opening: 1.2 }, g, &thirds(), Sides::None).unwrap();
-    let mem = Membrane::new(&surf, law, 1.0, 0.0, [EndCondition::Slide, EndCondition::Slide], Pressure { law: pressure, ramp: 0.0 });
+    let surf = build(
+        &Sphere {
+            radius: 3.0,
+            opening: 1.2,
+        },
+        g,
+        &thirds(),
+        Sides::None,
+    )
+    .unwrap();
+    let mem = Membrane::new(
+        &surf,
+        law,
+        1.0,
+        0.0,
+        [EndCondition::Slide, EndCondition::Slide],
+        Pressure {
+            law: pressure,
+            ramp: 0.0,
+        },
+    );
     let x = perturbed(&surf.x, amp);
     let mut ws = Workspace::new(g);
     mem.forces(&x, None, 0.0, &mut ws);
     let pot = |x: &[V3]| mem.elastic_energy(x) + mem.pressure.potential(mem.volume(x));
     let h = 1e-6;
     let mut worst: f64 = 0.0;
-    let fmax = ws.force.iter().flat_map(|f| f.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
+    let fmax = ws
+        .force
+        .iter()
+        .flat_map(|f| f.iter())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
     for k in 0..g.nodes() {
         for d in 0..3 {
             let mut xp = x.clone();
@@ -53,32 +81,64 @@ fn check(law: Law, pressure: PressureLaw, amp: f64) -> (f64, f64) {
     let (_, gref) = enclosed_volume_grad(g, &x, mem.origin);
     for k in 0..g.nodes() {
         for d in 0..3 {
-            assert!((gref[k][d] * mem.orientation - ws.dv[k][d]).abs() < 1e-10, "dV mismatch at {k}");
+            assert!(
+                (gref[k][d] * mem.orientation - ws.dv[k][d]).abs() < 1e-10,
+                "dV mismatch at {k}"
+            );
         }
     }
     (worst, mem.node_fields(&x, None).wrinkled_fraction)
 }
 
 fn paper(w: Wrinkling) -> Law {
-    Law::Miftahof(Miftahof { c1: 5.0, c2: 10.0, c3: 1.0, c4: 1.5, c5: 4.0, c6: 0.3, c14: 18.85, c_shear: 0.5, wrinkling: w })
+    Law::Miftahof(Miftahof {
+        c1: 5.0,
+        c2: 10.0,
+        c3: 1.0,
+        c4: 1.5,
+        c5: 4.0,
+        c6: 0.3,
+        c14: 18.85,
+        c_shear: 0.5,
+        wrinkling: w,
+    })
 }
 
 #[test]
 fn forces_are_minus_energy_gradient_paper_law() {
-    let (e, _) = check(paper(Wrinkling::None), PressureLaw::Constant { p: 2.0 }, 0.08);
+    let (e, _) = check(
+        paper(Wrinkling::None),
+        PressureLaw::Constant { p: 2.0 },
+        0.08,
+    );
     assert!(e < 1e-7, "max relative |f + dΠ/dx| = {e:e}");
 }
 
 #[test]
 fn forces_are_minus_energy_gradient_with_wrinkling_and_gas() {
     // amp large enough that some corners are compressed and wrinkle.
-    let (e, wrinkled) = check(paper(Wrinkling::TensionField), PressureLaw::Adiabatic { p0: 2.0, v0: 80.0, gamma: 1.41 }, 0.15);
+    let (e, wrinkled) = check(
+        paper(Wrinkling::TensionField),
+        PressureLaw::Adiabatic {
+            p0: 2.0,
+            v0: 80.0,
+            gamma: 1.41,
+        },
+        0.15,
+    );
     assert!(e < 1e-7, "max relative |f + dΠ/dx| = {e:e}");
-    assert!(wrinkled > 0.05, "the check must exercise wrinkled corners (fraction {wrinkled})");
+    assert!(
+        wrinkled > 0.05,
+        "the check must exercise wrinkled corners (fraction {wrinkled})"
+    );
 }
 
 #[test]
 fn forces_are_minus_energy_gradient_neo_hookean() {
-    let (e, _) = check(Law::NeoHookean(NeoHookean { mu_h: 4.0 }), PressureLaw::Constant { p: 1.0 }, 0.1);
+    let (e, _) = check(
+        Law::NeoHookean(NeoHookean { mu_h: 4.0 }),
+        PressureLaw::Constant { p: 1.0 },
+        0.1,
+    );
     assert!(e < 1e-7, "max relative |f + dΠ/dx| = {e:e}");
 }

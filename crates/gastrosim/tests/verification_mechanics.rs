@@ -10,8 +10,14 @@ use std::f64::consts::PI;
 
 #[test]
 fn volume_and_area_converge_at_second_order() {
-    let cyl = Cylinder { radius: 1.3, length: 5.0 };
-    let sph = Sphere { radius: 2.0, opening: 0.6 };
+    let cyl = Cylinder {
+        radius: 1.3,
+        length: 5.0,
+    };
+    let sph = Sphere {
+        radius: 2.0,
+        opening: 0.6,
+    };
     let (v_cyl, a_cyl) = (PI * 1.3 * 1.3 * 5.0, 2.0 * PI * 1.3 * 5.0);
     let mut errs = [vec![], vec![], vec![], vec![]];
     for n in [8usize, 16, 32, 64] {
@@ -25,10 +31,21 @@ fn volume_and_area_converge_at_second_order() {
         errs[2].push((vs - sph.exact_volume()).abs() / sph.exact_volume());
         errs[3].push((area(g, &s.x) - sph.exact_area()).abs() / sph.exact_area());
     }
-    for (name, e) in ["cylinder volume", "cylinder area", "sphere volume", "sphere area"].iter().zip(&errs) {
+    for (name, e) in [
+        "cylinder volume",
+        "cylinder area",
+        "sphere volume",
+        "sphere area",
+    ]
+    .iter()
+    .zip(&errs)
+    {
         let p = orders(e);
         println!("{name}: errors {e:?} orders {p:.3?}");
-        assert!(p.last().unwrap() > &1.9 && p.last().unwrap() < &2.1, "{name}: order {p:?}");
+        assert!(
+            p.last().unwrap() > &1.9 && p.last().unwrap() < &2.1,
+            "{name}: order {p:?}"
+        );
         assert!(e[3] < 5e-3, "{name}: error at n = 64 is {}", e[3]);
     }
 }
@@ -46,7 +63,10 @@ fn clamped_cylinder_hoop_equilibrium() {
     let hoop = tc / (p * r) - 1.0;
     println!("mid ring: r = {r:.6}, λ_c = {lc:.6}, λ_l = {ll:.6}, t_c = {tc:.6}, p r = {:.6}, t_c/(p r) − 1 = {hoop:.3e}", p * r);
     let polygon = (PI / g.n1 as f64).cos() - 1.0;
-    assert!((hoop - polygon).abs() < 2e-4, "hoop error {hoop:e}, polygon factor {polygon:e}");
+    assert!(
+        (hoop - polygon).abs() < 2e-4,
+        "hoop error {hoop:e}, polygon factor {polygon:e}"
+    );
     assert!(hoop.abs() < 3e-3);
     // Analytic λ_c for the measured λ_l.
     let law = scn.law();
@@ -57,15 +77,27 @@ fn clamped_cylinder_hoop_equilibrium() {
         x -= f(x) / d;
     }
     println!("analytic λ_c = {x:.6}, computed {lc:.6}");
-    assert!((x - lc).abs() / (x - 1.0) < 5e-3, "λ_c {lc} vs analytic {x}");
+    assert!(
+        (x - lc).abs() / (x - 1.0) < 5e-3,
+        "λ_c {lc} vs analytic {x}"
+    );
 }
 
 /// Sliding-end (closed-end) tube: at mid-length both t_c = p r and t_l = p r / 2.
 fn sliding_tube(law_overrides: &[&str], n1: usize, p_kpa: f64) -> (f64, f64, f64) {
-    let along = format!("grid.along={}", (n1 as f64 * 12.0 / (2.0 * PI)).round() as usize * 2 + 1);
+    let along = format!(
+        "grid.along={}",
+        (n1 as f64 * 12.0 / (2.0 * PI)).round() as usize * 2 + 1
+    );
     let around = format!("grid.around={n1}");
     let p = format!("pressure.p_kpa={p_kpa}");
-    let mut o = vec!["boundary.start=slide", "boundary.end=slide", around.as_str(), along.as_str(), p.as_str()];
+    let mut o = vec![
+        "boundary.start=slide",
+        "boundary.end=slide",
+        around.as_str(),
+        along.as_str(),
+        p.as_str(),
+    ];
     o.extend_from_slice(law_overrides);
     let scn = cylinder(&o);
     let (_, sim) = relax(&scn);
@@ -90,7 +122,10 @@ fn closed_end_tube_paper_law_converges_at_second_order() {
             [1.2, 1.1],
         );
         let e = ((lc - exact[0]).abs()).max((ll - exact[1]).abs());
-        println!("n1 = {n1}: λ_c = {lc:.6}, λ_l = {ll:.6}; exact {:.6}, {:.6}; error {e:.3e}", exact[0], exact[1]);
+        println!(
+            "n1 = {n1}: λ_c = {lc:.6}, λ_l = {ll:.6}; exact {:.6}, {:.6}; error {e:.3e}",
+            exact[0], exact[1]
+        );
         errs.push(e);
     }
     let p = orders(&errs);
@@ -105,7 +140,15 @@ fn closed_end_neo_hookean_tube_matches_reference_values() {
     // NOTES §6: P/(μH/R) = 0.323626 at λθ = 1.1 and 0.527772 at λθ = 1.2 (μH = 10 mN/cm, R = 1 cm).
     for (ratio, lam) in [(0.323626, 1.1), (0.527772, 1.2)] {
         let p_kpa = ratio * 10.0 / 100.0;
-        let (lc, ll, _) = sliding_tube(&["material.law=neo-hookean", "material.mu_h=10", "material.wrinkling=none"], 64, p_kpa);
+        let (lc, ll, _) = sliding_tube(
+            &[
+                "material.law=neo-hookean",
+                "material.mu_h=10",
+                "material.wrinkling=none",
+            ],
+            64,
+            p_kpa,
+        );
         // The closed-end condition (2λz² − λθ²)λθ²λz² = 1 gives λz.
         let lz = {
             let mut z = 1.0f64;
@@ -155,5 +198,9 @@ fn undamped_dynamics_conserves_energy_at_second_order() {
     let (d2, _) = drift(1e-5);
     println!("relative energy drift: dt = 0.02 ms: {d1:.3e}; dt = 0.01 ms: {d2:.3e}; ratio {:.2}; stability limit {limit:.3e} ms", d1 / d2);
     assert!(d1 < 1e-2, "drift {d1}");
-    assert!(d1 / d2 > 3.0, "energy error must shrink as dt²: ratio {}", d1 / d2);
+    assert!(
+        d1 / d2 > 3.0,
+        "energy error must shrink as dt²: ratio {}",
+        d1 / d2
+    );
 }

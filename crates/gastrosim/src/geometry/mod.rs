@@ -119,7 +119,12 @@ pub fn build<M: SurfaceMap>(
         match sides {
             Sides::None => region_names.push(b.name.clone()),
             Sides::Quadrants => {
-                for side in ["greater-anterior", "greater-posterior", "lesser-anterior", "lesser-posterior"] {
+                for side in [
+                    "greater-anterior",
+                    "greater-posterior",
+                    "lesser-anterior",
+                    "lesser-posterior",
+                ] {
                     region_names.push(format!("{}-{}", b.name, side));
                 }
             }
@@ -128,7 +133,10 @@ pub fn build<M: SurfaceMap>(
     let mut region = vec![0u16; grid.nodes()];
     for (j, &t) in ts.iter().enumerate() {
         let f = map.along_fraction(t);
-        let band = bands.iter().position(|b| f <= b.upto + 1e-12).unwrap_or(bands.len() - 1);
+        let band = bands
+            .iter()
+            .position(|b| f <= b.upto + 1e-12)
+            .unwrap_or(bands.len() - 1);
         for (i, &th) in thetas.iter().enumerate() {
             let id = match sides {
                 Sides::None => band,
@@ -137,12 +145,13 @@ pub fn build<M: SurfaceMap>(
                     let eps = 1e-12;
                     let greater = th < 0.5 * PI - eps || th >= 1.5 * PI - eps;
                     let anterior = th < PI - eps;
-                    band * 4 + match (greater, anterior) {
-                        (true, true) => 0,
-                        (true, false) => 1,
-                        (false, true) => 2,
-                        (false, false) => 3,
-                    }
+                    band * 4
+                        + match (greater, anterior) {
+                            (true, true) => 0,
+                            (true, false) => 1,
+                            (false, true) => 2,
+                            (false, false) => 3,
+                        }
                 }
             };
             region[i + n1 * j] = id as u16;
@@ -163,7 +172,15 @@ pub fn build<M: SurfaceMap>(
     let unit = |v: V3| crate::vec3::scale(1.0 / norm(v).max(1e-300), v);
     let end_axis = [unit(sub(c1, c0)), unit(sub(ce, cm))];
 
-    let surf = ReferenceSurface { grid, x, s1_deg, s2_cm, region, region_names, end_axis };
+    let surf = ReferenceSurface {
+        grid,
+        x,
+        s1_deg,
+        s2_cm,
+        region,
+        region_names,
+        end_axis,
+    };
     surf.check_orientation()?;
     Ok(surf)
 }
@@ -230,7 +247,7 @@ impl ReferenceSurface {
                 let n = cross(e1, e2);
                 let area = norm(n);
                 let scale = norm(e1) * norm(e2);
-                if !(area > 1e-9 * scale) || !area.is_finite() {
+                if area.is_nan() || area <= 1e-9 * scale || !area.is_finite() {
                     return Err(GeometryError::Folded {
                         ring: j,
                         rings: n2,
@@ -269,7 +286,11 @@ pub struct Cylinder {
 
 impl SurfaceMap for Cylinder {
     fn point(&self, theta: f64, t: f64) -> V3 {
-        [self.radius * theta.cos(), self.radius * theta.sin(), self.length * t]
+        [
+            self.radius * theta.cos(),
+            self.radius * theta.sin(),
+            self.length * t,
+        ]
     }
     fn along_cm(&self, t: f64) -> f64 {
         self.length * t
@@ -295,7 +316,10 @@ impl Revolution {
         if profile.len() < 2 {
             return Err(bad("needs at least two [z, r] points"));
         }
-        if profile.iter().any(|&(z, r)| !z.is_finite() || !r.is_finite() || r <= 0.0) {
+        if profile
+            .iter()
+            .any(|&(z, r)| !z.is_finite() || !r.is_finite() || r <= 0.0)
+        {
             return Err(bad("every z must be finite and every r finite and > 0"));
         }
         let mut cum = vec![0.0];
@@ -310,7 +334,10 @@ impl Revolution {
     }
     fn zr(&self, t: f64) -> (f64, f64) {
         let s = t.clamp(0.0, 1.0) * self.cum.last().unwrap();
-        let k = self.cum.partition_point(|&c| c <= s).clamp(1, self.cum.len() - 1);
+        let k = self
+            .cum
+            .partition_point(|&c| c <= s)
+            .clamp(1, self.cum.len() - 1);
         let f = (s - self.cum[k - 1]) / (self.cum[k] - self.cum[k - 1]);
         let (a, b) = (self.profile[k - 1], self.profile[k]);
         (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
@@ -369,9 +396,18 @@ impl SurfaceMap for Sphere {
 /// Three equal bands (`proximal`, `middle`, `distal`) for tubes without anatomy.
 pub fn thirds() -> Vec<Band> {
     vec![
-        Band { name: "proximal".into(), upto: 1.0 / 3.0 },
-        Band { name: "middle".into(), upto: 2.0 / 3.0 },
-        Band { name: "distal".into(), upto: 1.0 },
+        Band {
+            name: "proximal".into(),
+            upto: 1.0 / 3.0,
+        },
+        Band {
+            name: "middle".into(),
+            upto: 2.0 / 3.0,
+        },
+        Band {
+            name: "distal".into(),
+            upto: 1.0,
+        },
     ]
 }
 
@@ -382,7 +418,16 @@ mod tests {
     #[test]
     fn cylinder_rings_equally_spaced_and_regions_assigned() {
         let g = Grid::new(16, 10);
-        let s = build(&Cylinder { radius: 2.0, length: 9.0 }, g, &thirds(), Sides::None).unwrap();
+        let s = build(
+            &Cylinder {
+                radius: 2.0,
+                length: 9.0,
+            },
+            g,
+            &thirds(),
+            Sides::None,
+        )
+        .unwrap();
         for j in 0..10 {
             assert!((s.x[g.idx(3, j)][2] - j as f64).abs() < 1e-9);
         }
@@ -404,12 +449,33 @@ mod tests {
     #[test]
     fn quadrant_regions_cover_four_sides() {
         let g = Grid::new(8, 4);
-        let s = build(&Cylinder { radius: 1.0, length: 1.0 }, g, &thirds(), Sides::Quadrants).unwrap();
+        let s = build(
+            &Cylinder {
+                radius: 1.0,
+                length: 1.0,
+            },
+            g,
+            &thirds(),
+            Sides::Quadrants,
+        )
+        .unwrap();
         assert_eq!(s.region_names.len(), 12);
         // θ = 0 (greater, anterior), θ = 90° anterior, 180° lesser, 270° posterior.
-        assert_eq!(s.region_names[s.region[g.idx(0, 1)] as usize], "proximal-greater-anterior");
-        assert_eq!(s.region_names[s.region[g.idx(3, 1)] as usize], "proximal-lesser-anterior");
-        assert_eq!(s.region_names[s.region[g.idx(5, 1)] as usize], "proximal-lesser-posterior");
-        assert_eq!(s.region_names[s.region[g.idx(7, 1)] as usize], "proximal-greater-posterior");
+        assert_eq!(
+            s.region_names[s.region[g.idx(0, 1)] as usize],
+            "proximal-greater-anterior"
+        );
+        assert_eq!(
+            s.region_names[s.region[g.idx(3, 1)] as usize],
+            "proximal-lesser-anterior"
+        );
+        assert_eq!(
+            s.region_names[s.region[g.idx(5, 1)] as usize],
+            "proximal-lesser-posterior"
+        );
+        assert_eq!(
+            s.region_names[s.region[g.idx(7, 1)] as usize],
+            "proximal-greater-posterior"
+        );
     }
 }

@@ -37,7 +37,11 @@ impl NaturalCubic {
                 m[k] = (d[k] - c[k] * m[k + 1]) / b[k];
             }
         }
-        Self { u: u.to_vec(), y: y.to_vec(), m }
+        Self {
+            u: u.to_vec(),
+            y: y.to_vec(),
+            m,
+        }
     }
 
     /// Value at `x` (clamped to the knot range).
@@ -68,7 +72,9 @@ impl Pchip {
     /// Build the interpolant (at least two knots, `u` strictly increasing).
     pub fn new(u: &[f64], y: &[f64]) -> Self {
         let n = u.len();
-        let del: Vec<f64> = (0..n - 1).map(|k| (y[k + 1] - y[k]) / (u[k + 1] - u[k])).collect();
+        let del: Vec<f64> = (0..n - 1)
+            .map(|k| (y[k + 1] - y[k]) / (u[k + 1] - u[k]))
+            .collect();
         let mut d = vec![0.0; n];
         if n == 2 {
             d[0] = del[0];
@@ -84,9 +90,18 @@ impl Pchip {
                 }
             }
             d[0] = end_slope(u[1] - u[0], u[2] - u[1], del[0], del[1]);
-            d[n - 1] = end_slope(u[n - 1] - u[n - 2], u[n - 2] - u[n - 3], del[n - 2], del[n - 3]);
+            d[n - 1] = end_slope(
+                u[n - 1] - u[n - 2],
+                u[n - 2] - u[n - 3],
+                del[n - 2],
+                del[n - 3],
+            );
         }
-        Self { u: u.to_vec(), y: y.to_vec(), d }
+        Self {
+            u: u.to_vec(),
+            y: y.to_vec(),
+            d,
+        }
     }
 
     /// Value at `x` (clamped to the knot range).

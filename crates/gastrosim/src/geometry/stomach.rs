@@ -87,7 +87,14 @@ impl StomachShape {
             prev = p;
             arclen.push((uu, s));
         }
-        Ok(Self { cx, cy, ra, rb, total: umax, arclen })
+        Ok(Self {
+            cx,
+            cy,
+            ra,
+            rb,
+            total: umax,
+            arclen,
+        })
     }
 
     /// Centreline length (cm).
@@ -113,11 +120,18 @@ impl SurfaceMap for StomachShape {
         let (_, n) = self.frame(u);
         let (a, b) = (self.ra.eval(u), self.rb.eval(u));
         let (c, s) = (theta.cos(), theta.sin());
-        [self.cx.eval(u) + a * c * n[0], self.cy.eval(u) + a * c * n[1], b * s]
+        [
+            self.cx.eval(u) + a * c * n[0],
+            self.cy.eval(u) + a * c * n[1],
+            b * s,
+        ]
     }
     fn along_cm(&self, t: f64) -> f64 {
         let u = t.clamp(0.0, 1.0) * self.total;
-        let k = self.arclen.partition_point(|&(uu, _)| uu <= u).clamp(1, self.arclen.len() - 1);
+        let k = self
+            .arclen
+            .partition_point(|&(uu, _)| uu <= u)
+            .clamp(1, self.arclen.len() - 1);
         let (a, b) = (self.arclen[k - 1], self.arclen[k]);
         a.1 + (u - a.0) / (b.0 - a.0) * (b.1 - a.1)
     }

@@ -218,7 +218,11 @@ impl MembraneLaw for NeoHookean {
             h * (r.a11 / big_a + k * a[0]),
             h * (-2.0 * r.a12 / big_a + k * (-2.0 * a[2])),
         ];
-        LawEval { w, s, wrinkled: false }
+        LawEval {
+            w,
+            s,
+            wrinkled: false,
+        }
     }
 
     fn fibre_tensions(&self, lambda_c: f64, lambda_l: f64) -> (f64, f64) {
@@ -260,7 +264,17 @@ mod tests {
     use super::*;
 
     fn paper(wr: Wrinkling) -> Miftahof {
-        Miftahof { c1: 5.0, c2: 10.0, c3: 1.0, c4: 1.5, c5: 4.0, c6: 0.3, c14: 18.85, c_shear: 0.5, wrinkling: wr }
+        Miftahof {
+            c1: 5.0,
+            c2: 10.0,
+            c3: 1.0,
+            c4: 1.5,
+            c5: 4.0,
+            c6: 0.3,
+            c14: 18.85,
+            c_shear: 0.5,
+            wrinkling: wr,
+        }
     }
 
     fn fd_check(law: &dyn MembraneLaw, r: &RefCorner, a: [f64; 3]) -> f64 {
@@ -287,12 +301,24 @@ mod tests {
             Box::new(NeoHookean { mu_h: 7.0 }),
         ];
         for law in &laws {
-            for &(sc, sl, sh) in &[(1.2, 1.3, 0.01), (1.05, 0.9, -0.02), (0.8, 1.4, 0.03), (0.9, 0.85, 0.0)] {
+            for &(sc, sl, sh) in &[
+                (1.2, 1.3, 0.01),
+                (1.05, 0.9, -0.02),
+                (0.8, 1.4, 0.03),
+                (0.9, 0.85, 0.0),
+            ] {
                 let c = [0.3 * sc, 0.05 * sc, 0.0];
                 let l = [0.02 * sl + sh, sh, 0.5 * sl];
-                let a = [crate::vec3::dot(c, c), crate::vec3::dot(l, l), crate::vec3::dot(c, l)];
+                let a = [
+                    crate::vec3::dot(c, c),
+                    crate::vec3::dot(l, l),
+                    crate::vec3::dot(c, l),
+                ];
                 let err = fd_check(law.as_ref(), &r, a);
-                assert!(err < 1e-6, "relative FD error {err:e} at stretches ({sc}, {sl})");
+                assert!(
+                    err < 1e-6,
+                    "relative FD error {err:e} at stretches ({sc}, {sl})"
+                );
             }
         }
     }
@@ -313,7 +339,10 @@ mod tests {
                 let lc = 0.6 + 0.02 * ic as f64;
                 let ll = 0.6 + 0.02 * il as f64;
                 let (_, tc, tl, wr) = m.fibre_relaxed(lc, ll);
-                assert!(tc >= 0.0 && tl >= 0.0, "compression at ({lc}, {ll}): {tc}, {tl}");
+                assert!(
+                    tc >= 0.0 && tl >= 0.0,
+                    "compression at ({lc}, {ll}): {tc}, {tl}"
+                );
                 let (_, tc0, tl0, _) = paper(Wrinkling::None).fibre_relaxed(lc, ll);
                 if tc0 >= 0.0 && tl0 >= 0.0 {
                     assert!(!wr && tc == tc0 && tl == tl0);

@@ -120,7 +120,14 @@ impl CornerState {
 /// Evaluate one corner: metric from its edges `c` (circumferential) and `l` (longitudinal),
 /// the law, and the viscous term `k λ̇` from the edge velocities (`None` = no viscosity).
 #[inline(always)]
-pub fn eval_corner(law: &Law, k: f64, r: &RefCorner, c: V3, l: V3, vel: Option<(V3, V3)>) -> CornerState {
+pub fn eval_corner(
+    law: &Law,
+    k: f64,
+    r: &RefCorner,
+    c: V3,
+    l: V3,
+    vel: Option<(V3, V3)>,
+) -> CornerState {
     let a = [dot(c, c), dot(l, l), dot(c, l)];
     let mut e = law.eval(a, r);
     let lc = (a[0] / r.a11).sqrt();
@@ -133,7 +140,11 @@ pub fn eval_corner(law: &Law, k: f64, r: &RefCorner, c: V3, l: V3, vel: Option<(
         e.s[1] += k * ldot_l / (2.0 * ll * r.a22);
     }
     let det_a = (a[0] * a[1] - a[2] * a[2]).max(0.0);
-    CornerState { law: e, lambda: [lc, ll], j: det_a.sqrt() / r.sqrt_a }
+    CornerState {
+        law: e,
+        lambda: [lc, ll],
+        j: det_a.sqrt() / r.sqrt_a,
+    }
 }
 
 impl Membrane {
@@ -153,7 +164,19 @@ impl Membrane {
         let origin = surface::centroid(&surf.x);
         let (v, _) = surface::enclosed_volume_grad(grid, &surf.x, origin);
         let orientation = if v >= 0.0 { 1.0 } else { -1.0 };
-        Self { grid, law, viscosity, refc, mass, area, origin, orientation, ends, end_axis: surf.end_axis, pressure }
+        Self {
+            grid,
+            law,
+            viscosity,
+            refc,
+            mass,
+            area,
+            origin,
+            orientation,
+            ends,
+            end_axis: surf.end_axis,
+            pressure,
+        }
     }
 
     /// Enclosed volume (cm³) of configuration `x`.
@@ -198,7 +221,19 @@ impl Membrane {
                 let ed = cell_edges(&surface::gather(&g, x, i, j));
                 for (q, r) in self.refc[i + g.n1 * j].iter().enumerate() {
                     let (ci, li) = CORNER_EDGES[q];
-                    e += 0.25 * r.sqrt_a * self.law.eval([dot(ed[ci], ed[ci]), dot(ed[2 + li], ed[2 + li]), dot(ed[ci], ed[2 + li])], r).w;
+                    e += 0.25
+                        * r.sqrt_a
+                        * self
+                            .law
+                            .eval(
+                                [
+                                    dot(ed[ci], ed[ci]),
+                                    dot(ed[2 + li], ed[2 + li]),
+                                    dot(ed[ci], ed[2 + li]),
+                                ],
+                                r,
+                            )
+                            .w;
                 }
             }
         }
@@ -215,7 +250,11 @@ impl Membrane {
         let ncr = g.n2 - 1;
         ws.f_el.par_iter_mut().for_each(|f| *f = [0.0; 3]);
         ws.dv.par_iter_mut().for_each(|f| *f = [0.0; 3]);
-        let k = if v.is_some() && self.viscosity != 0.0 { self.viscosity } else { 0.0 };
+        let k = if v.is_some() && self.viscosity != 0.0 {
+            self.viscosity
+        } else {
+            0.0
+        };
         let vel = if k != 0.0 { v } else { None };
         // Two colours of cell rows: row j touches node rows j and j+1 only.
         for phase in 0..2 {
@@ -253,13 +292,25 @@ impl Membrane {
             let tot = crate::vec3::axpy(f_el[n], p, dv[n]);
             *f = self.constrain(n, tot);
         });
-        ForceInfo { volume, pressure: p, elastic_energy: elastic }
+        ForceInfo {
+            volume,
+            pressure: p,
+            elastic_energy: elastic,
+        }
     }
 
     /// One cell row `j`: add its forces into node rows j, j+1 (`fch`, `dch` start at node row
     /// j) and return `[elastic energy, oriented volume]` of the row.
     #[inline]
-    fn cell_row(&self, j: usize, x: &[V3], v: Option<&[V3]>, k: f64, fch: &mut [V3], dch: &mut [V3]) -> [f64; 2] {
+    fn cell_row(
+        &self,
+        j: usize,
+        x: &[V3],
+        v: Option<&[V3]>,
+        k: f64,
+        fch: &mut [V3],
+        dch: &mut [V3],
+    ) -> [f64; 2] {
         let g = self.grid;
         let n1 = g.n1;
         let mut energy = 0.0;
@@ -278,8 +329,14 @@ impl Membrane {
                 let w = 0.25 * r.sqrt_a;
                 energy += w * cs.law.w;
                 let s = cs.law.s;
-                add_to(&mut ge[ci], scale(w, crate::vec3::add(scale(2.0 * s[0], c), scale(s[2], l))));
-                add_to(&mut ge[2 + li], scale(w, crate::vec3::add(scale(2.0 * s[1], l), scale(s[2], c))));
+                add_to(
+                    &mut ge[ci],
+                    scale(w, crate::vec3::add(scale(2.0 * s[0], c), scale(s[2], l))),
+                );
+                add_to(
+                    &mut ge[2 + li],
+                    scale(w, crate::vec3::add(scale(2.0 * s[1], l), scale(s[2], c))),
+                );
             }
             // Local node slots within the two rows.
             let i1 = if i + 1 == n1 { 0 } else { i + 1 };
@@ -338,7 +395,14 @@ impl Membrane {
                 let ev = v.map(|v| cell_edges(&nodes.map(|m| v[m])));
                 for (q, r) in self.refc[i + g.n1 * j].iter().enumerate() {
                     let (ci, li) = CORNER_EDGES[q];
-                    let cs = eval_corner(&self.law, k, r, e[ci], e[2 + li], ev.map(|ev| (ev[ci], ev[2 + li])));
+                    let cs = eval_corner(
+                        &self.law,
+                        k,
+                        r,
+                        e[ci],
+                        e[2 + li],
+                        ev.map(|ev| (ev[ci], ev[2 + li])),
+                    );
                     let t = cs.nominal(r);
                     let a = &mut acc[nodes[surface::CORNER_NODE[q]]];
                     a[0] += cs.lambda[0];
@@ -365,7 +429,11 @@ impl Membrane {
             t_cur_c: col(4),
             t_cur_l: col(5),
             wrinkled: acc.iter().map(|a| (a[6] >= 0.5 * a[7]) as i32).collect(),
-            wrinkled_fraction: if tot_area > 0.0 { wr_area / tot_area } else { 0.0 },
+            wrinkled_fraction: if tot_area > 0.0 {
+                wr_area / tot_area
+            } else {
+                0.0
+            },
         }
     }
 }

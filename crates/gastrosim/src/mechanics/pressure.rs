@@ -76,8 +76,16 @@ mod tests {
     fn potential_derivative_is_minus_pressure() {
         for law in [
             PressureLaw::Constant { p: 3.0 },
-            PressureLaw::Adiabatic { p0: 2.0, v0: 500.0, gamma: 1.41 },
-            PressureLaw::Adiabatic { p0: 2.0, v0: 500.0, gamma: 1.0 },
+            PressureLaw::Adiabatic {
+                p0: 2.0,
+                v0: 500.0,
+                gamma: 1.41,
+            },
+            PressureLaw::Adiabatic {
+                p0: 2.0,
+                v0: 500.0,
+                gamma: 1.0,
+            },
         ] {
             let pr = Pressure { law, ramp: 0.0 };
             for v in [300.0, 500.0, 700.0] {
@@ -86,7 +94,10 @@ mod tests {
                 assert!((d + pr.pressure(v, 0.0)).abs() < 1e-7, "{law:?} at {v}");
             }
         }
-        let pr = Pressure { law: PressureLaw::Constant { p: 4.0 }, ramp: 10.0 };
+        let pr = Pressure {
+            law: PressureLaw::Constant { p: 4.0 },
+            ramp: 10.0,
+        };
         assert_eq!(pr.pressure(1.0, 5.0), 2.0);
         assert_eq!(pr.pressure(1.0, 50.0), 4.0);
     }

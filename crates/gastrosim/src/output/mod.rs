@@ -18,11 +18,17 @@ pub struct OutputError {
 
 /// Write a file atomically (temporary file + rename), creating parent folders.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
-    let err = |e: std::io::Error| OutputError { path: path.to_path_buf(), msg: e.to_string() };
+    let err = |e: std::io::Error| OutputError {
+        path: path.to_path_buf(),
+        msg: e.to_string(),
+    };
     if let Some(parent) = path.parent() {
         std::fs::create_dir_all(parent).map_err(err)?;
     }
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
     std::fs::write(&tmp, bytes).map_err(err)?;
     std::fs::rename(&tmp, path).map_err(err)
 }
@@ -34,10 +40,15 @@ pub fn write_maps(
     surf: &crate::geometry::ReferenceSurface,
     fields: &[summary::NamedField],
 ) -> Result<(), OutputError> {
-    std::fs::create_dir_all(dir).map_err(|e| OutputError { path: dir.to_path_buf(), msg: e.to_string() })?;
+    std::fs::create_dir_all(dir).map_err(|e| OutputError {
+        path: dir.to_path_buf(),
+        msg: e.to_string(),
+    })?;
     let g = surf.grid;
-    let wrinkled: Option<Vec<bool>> =
-        fields.iter().find(|f| f.name == "wrinkled").map(|f| f.values.iter().map(|&v| v > 0.5).collect());
+    let wrinkled: Option<Vec<bool>> = fields
+        .iter()
+        .find(|f| f.name == "wrinkled")
+        .map(|f| f.values.iter().map(|&v| v > 0.5).collect());
     for f in fields {
         let path = dir.join(format!("{}.png", f.name));
         let mask = match (f.name, &wrinkled) {
@@ -59,7 +70,10 @@ pub fn write_maps(
             range: None,
             mask,
         };
-        maps::write_map_png(&path, &spec).map_err(|e| OutputError { path: path.clone(), msg: e.to_string() })?;
+        maps::write_map_png(&path, &spec).map_err(|e| OutputError {
+            path: path.clone(),
+            msg: e.to_string(),
+        })?;
     }
     Ok(())
 }

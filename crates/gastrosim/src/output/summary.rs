@@ -41,7 +41,11 @@ pub fn stats(values: &[f64], area: &[f64], select: impl Fn(usize) -> bool) -> Op
         w += a;
     }
     if w > 0.0 {
-        Some(Stats { min: lo, mean: s / w, max: hi })
+        Some(Stats {
+            min: lo,
+            mean: s / w,
+            max: hi,
+        })
     } else {
         None
     }
@@ -88,7 +92,10 @@ impl FieldTables {
         for (r, m) in &self.regions {
             for (f, st) in m {
                 let unit = self.units.get(f).map(String::as_str).unwrap_or("");
-                s.push_str(&format!("{r},{f},{unit},{:e},{:e},{:e}\n", st.min, st.mean, st.max));
+                s.push_str(&format!(
+                    "{r},{f},{unit},{:e},{:e},{:e}\n",
+                    st.min, st.mean, st.max
+                ));
             }
         }
         s
@@ -100,11 +107,35 @@ mod tests {
     use super::*;
     #[test]
     fn weighted_stats_per_region() {
-        let f = NamedField { name: "a", unit: "1", title: "a", values: vec![1.0, 2.0, 3.0, 10.0] };
-        let t = FieldTables::new(&[f], &[1.0, 1.0, 2.0, 0.0], &[0, 0, 1, 1], &["r0".into(), "r1".into()]);
-        assert_eq!(t.fields["a"], Stats { min: 1.0, mean: (1.0 + 2.0 + 6.0) / 4.0, max: 10.0 });
+        let f = NamedField {
+            name: "a",
+            unit: "1",
+            title: "a",
+            values: vec![1.0, 2.0, 3.0, 10.0],
+        };
+        let t = FieldTables::new(
+            &[f],
+            &[1.0, 1.0, 2.0, 0.0],
+            &[0, 0, 1, 1],
+            &["r0".into(), "r1".into()],
+        );
+        assert_eq!(
+            t.fields["a"],
+            Stats {
+                min: 1.0,
+                mean: (1.0 + 2.0 + 6.0) / 4.0,
+                max: 10.0
+            }
+        );
         assert_eq!(t.regions["r0"]["a"].mean, 1.5);
-        assert_eq!(t.regions["r1"]["a"], Stats { min: 3.0, mean: 3.0, max: 10.0 });
+        assert_eq!(
+            t.regions["r1"]["a"],
+            Stats {
+                min: 3.0,
+                mean: 3.0,
+                max: 10.0
+            }
+        );
         assert!(t.regions_csv().contains("r1,a,1,3e0,3e0,1e1"));
     }
 }

@@ -55,7 +55,15 @@ pub fn ring_means(sim: &Simulation, j: usize) -> [f64; 7] {
     for i in 0..g.n1 {
         let k = g.idx(i, j);
         let p = sim.x[k];
-        let vals = [(p[0] * p[0] + p[1] * p[1]).sqrt(), nf.lambda_c[k], nf.lambda_l[k], nf.t_cur_c[k], nf.t_cur_l[k], nf.t_nom_c[k], nf.t_nom_l[k]];
+        let vals = [
+            (p[0] * p[0] + p[1] * p[1]).sqrt(),
+            nf.lambda_c[k],
+            nf.lambda_l[k],
+            nf.t_cur_c[k],
+            nf.t_cur_l[k],
+            nf.t_nom_c[k],
+            nf.t_nom_l[k],
+        ];
         for (a, v) in m.iter_mut().zip(vals) {
             *a += v / g.n1 as f64;
         }
