@@ -18,10 +18,14 @@ use crate::units::MM;
 use crate::vec3::V3;
 
 /// Default stomach nodes: `[x, y, a, b]` in mm (centre, in-plane radius towards the greater
-/// curvature, antero-posterior radius). Node 0 is the added cardia; nodes 1–7 are the
-/// scaffold's nodes 0 (fundus) … 6 (pylorus).
+/// curvature, antero-posterior radius). Node 0 is the added cardia, 30 mm beyond the fundus
+/// node against the centreline direction and 10 mm towards the lesser curvature; nodes 1–7
+/// are the scaffold's nodes 0 (fundus) … 6 (pylorus). A larger offset towards the lesser
+/// curvature bends the centreline so sharply above the fundus that the rings crowd on the
+/// lesser side (an offset of 15 mm gives longitudinal edges of 5 % of the mean there; this
+/// choice keeps the smallest at 25 %, at the incisura).
 pub const DEFAULT_STOMACH_NODES_MM: [[f64; 4]; 8] = [
-    [67.9, 101.3, 10.0, 10.0],
+    [74.6, 103.7, 10.0, 10.0],
     [70.8, 72.3, 41.7, 38.7],
     [51.1, 30.7, 38.2, 41.4],
     [27.8, 2.7, 33.8, 40.9],
