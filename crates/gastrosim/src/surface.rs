@@ -35,6 +35,14 @@ pub struct RefCorner {
     pub a12: f64,
     /// `√(A11 A22 − A12²)`: reference area per unit grid cell.
     pub sqrt_a: f64,
+    /// `1/A11` (precomputed for the hot loop).
+    pub inv_a11: f64,
+    /// `1/A22`.
+    pub inv_a22: f64,
+    /// `1/√(A11 A22)`.
+    pub inv_sqrt_a11a22: f64,
+    /// Cosine of the reference angle between the fibre families, `A12/√(A11 A22)`.
+    pub cos_ref: f64,
 }
 
 impl RefCorner {
@@ -44,11 +52,16 @@ impl RefCorner {
         let a11 = crate::vec3::dot(c, c);
         let a22 = crate::vec3::dot(l, l);
         let a12 = crate::vec3::dot(c, l);
+        let inv_sqrt_a11a22 = 1.0 / (a11 * a22).sqrt();
         Self {
             a11,
             a22,
             a12,
             sqrt_a: (a11 * a22 - a12 * a12).max(0.0).sqrt(),
+            inv_a11: 1.0 / a11,
+            inv_a22: 1.0 / a22,
+            inv_sqrt_a11a22,
+            cos_ref: a12 * inv_sqrt_a11a22,
         }
     }
 }

@@ -20,11 +20,31 @@ pub struct LawEval {
     pub wrinkled: bool,
 }
 
+/// Kinematics of one quadrature corner: the metric and the fibre stretches derived from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Kinematics {
+    /// `[a11, a22, a12]`.
+    pub a: [f64; 3],
+    /// `[λ_c, λ_l] = [√(a11/A11), √(a22/A22)]`.
+    pub lambda: [f64; 2],
+}
+
+impl Kinematics {
+    /// From the metric.
+    #[inline(always)]
+    pub fn new(a: [f64; 3], r: &RefCorner) -> Self {
+        Self {
+            a,
+            lambda: [(a[0] * r.inv_a11).sqrt(), (a[1] * r.inv_a22).sqrt()],
+        }
+    }
+}
+
 /// A hyperelastic membrane law. Implementations must be exact derivatives: `s` is the
 /// gradient of `w` (tested against central differences).
 pub trait MembraneLaw: Sync + Send {
-    /// Energy density and its metric gradient at deformed metric `a = [a11, a22, a12]`.
-    fn eval(&self, a: [f64; 3], r: &RefCorner) -> LawEval;
+    /// Energy density and its metric gradient at the corner kinematics `k`.
+    fn eval(&self, k: &Kinematics, r: &RefCorner) -> LawEval;
     /// Passive fibre tensions `(T_c, T_l)` (mN/cm per reference length) at fibre stretches
     /// `(λ_c, λ_l)` with no shear, for analytic reference solutions.
     fn fibre_tensions(&self, lambda_c: f64, lambda_l: f64) -> (f64, f64);
@@ -166,23 +186,25 @@ impl Miftahof {
 
 impl MembraneLaw for Miftahof {
     #[inline]
-    fn eval(&self, a: [f64; 3], r: &RefCorner) -> LawEval {
-        let lc = (a[0] / r.a11).sqrt();
-        let ll = (a[1] / r.a22).sqrt();
+    fn eval(&self, k: &Kinematics, r: &RefCorner) -> LawEval {
+        let [lc, ll] = k.lambda;
+        let a = k.a;
         let (w_f, tc, tl, wrinkled) = self.fibre_relaxed(lc, ll);
+        let (ilc, ill) = (1.0 / lc, 1.0 / ll);
         // ∂λ_c/∂a11 = 1/(2 λ_c A11)
-        let mut s = [tc / (2.0 * lc * r.a11), tl / (2.0 * ll * r.a22), 0.0];
+        let mut s = [0.5 * tc * ilc * r.inv_a11, 0.5 * tl * ill * r.inv_a22, 0.0];
         let mut w = w_f;
         if self.c_shear != 0.0 {
-            let inv = 1.0 / (a[0] * a[1]).sqrt();
+            // 1/√(a11 a22) = 1/(λ_c λ_l √(A11 A22))
+            let inv = r.inv_sqrt_a11a22 * ilc * ill;
             let cos_phi = a[2] * inv;
-            let cos_ref = r.a12 / (r.a11 * r.a22).sqrt();
-            let g = cos_phi - cos_ref;
+            let g = cos_phi - r.cos_ref;
             w += 0.5 * self.c_shear * g * g;
-            let k = self.c_shear * g;
-            s[0] += k * (-0.5 * cos_phi / a[0]);
-            s[1] += k * (-0.5 * cos_phi / a[1]);
-            s[2] += k * inv;
+            let kk = self.c_shear * g;
+            // ∂cosφ/∂a11 = −cosφ/(2 a11), a11 = λ_c² A11
+            s[0] -= kk * 0.5 * cos_phi * ilc * ilc * r.inv_a11;
+            s[1] -= kk * 0.5 * cos_phi * ill * ill * r.inv_a22;
+            s[2] += kk * inv;
         }
         LawEval { w, s, wrinkled }
     }
@@ -204,7 +226,8 @@ pub struct NeoHookean {
 
 impl MembraneLaw for NeoHookean {
     #[inline]
-    fn eval(&self, a: [f64; 3], r: &RefCorner) -> LawEval {
+    fn eval(&self, k: &Kinematics, r: &RefCorner) -> LawEval {
+        let a = k.a;
         let big_a = r.sqrt_a * r.sqrt_a;
         let det_a = a[0] * a[1] - a[2] * a[2];
         let tr = (r.a22 * a[0] + r.a11 * a[1] - 2.0 * r.a12 * a[2]) / big_a;
@@ -245,10 +268,10 @@ pub enum Law {
 
 impl MembraneLaw for Law {
     #[inline(always)]
-    fn eval(&self, a: [f64; 3], r: &RefCorner) -> LawEval {
+    fn eval(&self, k: &Kinematics, r: &RefCorner) -> LawEval {
         match self {
-            Law::Miftahof(m) => m.eval(a, r),
-            Law::NeoHookean(m) => m.eval(a, r),
+            Law::Miftahof(m) => m.eval(k, r),
+            Law::NeoHookean(m) => m.eval(k, r),
         }
     }
     fn fibre_tensions(&self, lambda_c: f64, lambda_l: f64) -> (f64, f64) {
@@ -278,7 +301,7 @@ mod tests {
     }
 
     fn fd_check(law: &dyn MembraneLaw, r: &RefCorner, a: [f64; 3]) -> f64 {
-        let e = law.eval(a, r);
+        let e = law.eval(&Kinematics::new(a, r), r);
         let mut worst: f64 = 0.0;
         for d in 0..3 {
             let h = 1e-6 * a[d].abs().max(1e-3);
@@ -286,7 +309,9 @@ mod tests {
             ap[d] += h;
             let mut am = a;
             am[d] -= h;
-            let fd = (law.eval(ap, r).w - law.eval(am, r).w) / (2.0 * h);
+            let fd = (law.eval(&Kinematics::new(ap, r), r).w
+                - law.eval(&Kinematics::new(am, r), r).w)
+                / (2.0 * h);
             worst = worst.max((fd - e.s[d]).abs() / (1.0 + e.s[d].abs()));
         }
         worst
@@ -360,7 +385,7 @@ mod tests {
         let r = RefCorner::from_edges([0.2, 0.0, 0.0], [0.0, 0.0, 0.3]);
         let (lc, ll) = (1.3, 1.1);
         let a = [(0.2 * lc) * (0.2 * lc), (0.3 * ll) * (0.3 * ll), 0.0];
-        let e = m.eval(a, &r);
+        let e = m.eval(&Kinematics::new(a, &r), &r);
         let (tc, tl) = m.fibre_tensions(lc, ll);
         assert!((2.0 * lc * r.a11 * e.s[0] - tc).abs() < 1e-12);
         assert!((2.0 * ll * r.a22 * e.s[1] - tl).abs() < 1e-12);

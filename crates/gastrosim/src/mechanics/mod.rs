@@ -13,7 +13,7 @@
 pub mod material;
 pub mod pressure;
 
-pub use material::{Law, LawEval, MembraneLaw, Miftahof, NeoHookean, Wrinkling};
+pub use material::{Kinematics, Law, LawEval, MembraneLaw, Miftahof, NeoHookean, Wrinkling};
 pub use pressure::{Pressure, PressureLaw};
 
 use crate::geometry::ReferenceSurface;
@@ -102,8 +102,6 @@ pub struct CornerState {
     pub law: LawEval,
     /// Fibre stretches `(λ_c, λ_l)`.
     pub lambda: [f64; 2],
-    /// Area ratio `J = √a / √A`.
-    pub j: f64,
 }
 
 impl CornerState {
@@ -128,22 +126,19 @@ pub fn eval_corner(
     l: V3,
     vel: Option<(V3, V3)>,
 ) -> CornerState {
-    let a = [dot(c, c), dot(l, l), dot(c, l)];
-    let mut e = law.eval(a, r);
-    let lc = (a[0] / r.a11).sqrt();
-    let ll = (a[1] / r.a22).sqrt();
+    let kin = Kinematics::new([dot(c, c), dot(l, l), dot(c, l)], r);
+    let mut e = law.eval(&kin, r);
+    let [lc, ll] = kin.lambda;
     if let Some((cd, ld)) = vel {
         // λ̇_c = (c·ċ)/(λ_c A11); viscous tension k λ̇ enters S11 as k λ̇/(2 λ_c A11).
-        let ldot_c = dot(c, cd) / (lc * r.a11);
-        let ldot_l = dot(l, ld) / (ll * r.a22);
-        e.s[0] += k * ldot_c / (2.0 * lc * r.a11);
-        e.s[1] += k * ldot_l / (2.0 * ll * r.a22);
+        let ldot_c = dot(c, cd) * r.inv_a11 / lc;
+        let ldot_l = dot(l, ld) * r.inv_a22 / ll;
+        e.s[0] += 0.5 * k * ldot_c * r.inv_a11 / lc;
+        e.s[1] += 0.5 * k * ldot_l * r.inv_a22 / ll;
     }
-    let det_a = (a[0] * a[1] - a[2] * a[2]).max(0.0);
     CornerState {
         law: e,
-        lambda: [lc, ll],
-        j: det_a.sqrt() / r.sqrt_a,
+        lambda: kin.lambda,
     }
 }
 
@@ -221,19 +216,12 @@ impl Membrane {
                 let ed = cell_edges(&surface::gather(&g, x, i, j));
                 for (q, r) in self.refc[i + g.n1 * j].iter().enumerate() {
                     let (ci, li) = CORNER_EDGES[q];
-                    e += 0.25
-                        * r.sqrt_a
-                        * self
-                            .law
-                            .eval(
-                                [
-                                    dot(ed[ci], ed[ci]),
-                                    dot(ed[2 + li], ed[2 + li]),
-                                    dot(ed[ci], ed[2 + li]),
-                                ],
-                                r,
-                            )
-                            .w;
+                    let a = [
+                        dot(ed[ci], ed[ci]),
+                        dot(ed[2 + li], ed[2 + li]),
+                        dot(ed[ci], ed[2 + li]),
+                    ];
+                    e += 0.25 * r.sqrt_a * self.law.eval(&Kinematics::new(a, r), r).w;
                 }
             }
         }
@@ -409,8 +397,12 @@ impl Membrane {
                     a[1] += cs.lambda[1];
                     a[2] += t[0];
                     a[3] += t[1];
-                    a[4] += t[0] * cs.lambda[0] / cs.j;
-                    a[5] += t[1] * cs.lambda[1] / cs.j;
+                    // Area ratio J = √a/√A; force per current length t_α = T_α λ_α / J.
+                    let (c, l) = (e[ci], e[2 + li]);
+                    let det_a = (dot(c, c) * dot(l, l) - dot(c, l).powi(2)).max(0.0);
+                    let jac = det_a.sqrt() / r.sqrt_a;
+                    a[4] += t[0] * cs.lambda[0] / jac;
+                    a[5] += t[1] * cs.lambda[1] / jac;
                     a[6] += cs.law.wrinkled as u8 as f64;
                     a[7] += 1.0;
                     tot_area += r.sqrt_a;
