@@ -111,6 +111,7 @@ fn forces_are_minus_energy_gradient_paper_law() {
         PressureLaw::Constant { p: 2.0 },
         0.08,
     );
+    println!("max |f + dΠ/dx| / max|f| = {e:.2e}");
     assert!(e < 1e-7, "max relative |f + dΠ/dx| = {e:e}");
 }
 
@@ -126,6 +127,7 @@ fn forces_are_minus_energy_gradient_with_wrinkling_and_gas() {
         },
         0.15,
     );
+    println!("max |f + dΠ/dx| / max|f| = {e:.2e}");
     assert!(e < 1e-7, "max relative |f + dΠ/dx| = {e:e}");
     assert!(
         wrinkled > 0.05,
@@ -140,5 +142,6 @@ fn forces_are_minus_energy_gradient_neo_hookean() {
         PressureLaw::Constant { p: 1.0 },
         0.1,
     );
+    println!("max |f + dΠ/dx| / max|f| = {e:.2e}");
     assert!(e < 1e-7, "max relative |f + dΠ/dx| = {e:e}");
 }
