@@ -1,0 +1,222 @@
+//! Surface diffusion `∇_Γ·(σ ∇_Γ φ)` on the current (possibly deformed) surface, paper eqs
+//! 11 and 14, as a 9-point stencil assembled from the corner quadrature of the mechanics.
+//!
+//! **Discretisation.** The discrete Dirichlet energy is
+//! `D(φ) = ½ Σ_corners w_q σ^{αβ}_q d_α d_β`, with `d_1`, `d_2` the differences of φ along the
+//! corner's circumferential and longitudinal edges, `w_q = √a_q / 4` (current area) and the
+//! contravariant conductivity `σ^{αβ} = σ_t a^{αβ} + (σ_f − σ_t) f^α f^β` of a layer whose
+//! fibres run along `f` (s̃1 for the circular layer, s̃2 for the longitudinal one) with
+//! conductivity `σ_f` along and `σ_t` across (surface conductivities, mS). The operator is
+//! `(Lφ)_i = −(1/m_i) ∂D/∂φ_i` with `m_i` the nodal current area, so it is symmetric in the
+//! `m`-weighted inner product, negative semi-definite, and conserves charge exactly
+//! (`Σ m_i (Lφ)_i = 0`): the no-flux condition at the end rings is built in. On the reference
+//! surface (mechanics off) every stretch is 1; on a deformed surface the metric carries the
+//! paper's mechano-electric factor `g/λ` (see `docs/model.md`).
+
+use crate::grid::Grid;
+use crate::surface::{cell_edges, gather, CORNER_EDGES, CORNER_NODE};
+use crate::vec3::{dot, V3};
+use rayon::prelude::*;
+
+/// Fibre direction of a layer on the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FibreDirection {
+    /// Around (s̃1): the circular layer.
+    Around,
+    /// Along (s̃2): the longitudinal layer.
+    Along,
+}
+
+/// A layer's surface conductivity tensor in its fibre frame (mS).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conductivity {
+    /// Fibre direction.
+    pub fibre: FibreDirection,
+    /// Conductivity along the fibres (mS).
+    pub along: f64,
+    /// Conductivity across the fibres (mS).
+    pub across: f64,
+}
+
+/// The assembled operator: per node, 9 coefficients for the neighbours `(di, dj)` with
+/// `di, dj ∈ {−1, 0, 1}` at slot `(di+1) + 3(dj+1)`, already divided by the nodal area.
+#[derive(Debug, Clone)]
+pub struct SurfaceDiffusion {
+    grid: Grid,
+    stencil: Vec<[f64; 9]>,
+    area: Vec<f64>,
+}
+
+#[inline(always)]
+fn slot(grid: &Grid, from: usize, to: usize) -> usize {
+    let (i0, j0) = grid.ij(from);
+    let (i1, j1) = grid.ij(to);
+    let di = if i1 == i0 {
+        0
+    } else if i1 == (i0 + 1) % grid.n1 {
+        1
+    } else {
+        -1
+    };
+    let dj = j1 as isize - j0 as isize;
+    ((di + 1) + 3 * (dj + 1)) as usize
+}
+
+impl SurfaceDiffusion {
+    /// Assemble on positions `x` (cm) with conductivity `sigma`.
+    pub fn new(grid: Grid, x: &[V3], sigma: Conductivity) -> Self {
+        let n = grid.nodes();
+        let mut stencil = vec![[0.0; 9]; n];
+        let mut area = vec![0.0; n];
+        for j in 0..grid.n2 - 1 {
+            for i in 0..grid.n1 {
+                let nodes = grid.cell_nodes(i, j);
+                let e = cell_edges(&gather(&grid, x, i, j));
+                // Edge endpoints as node indices: c0 = p00→p10, c1 = p01→p11, l0 = p00→p01, l1 = p10→p11.
+                let ends = [(nodes[0], nodes[1]), (nodes[2], nodes[3]), (nodes[0], nodes[2]), (nodes[1], nodes[3])];
+                for (q, &(ci, li)) in CORNER_EDGES.iter().enumerate() {
+                    let (c, l) = (e[ci], e[2 + li]);
+                    let (a11, a22, a12) = (dot(c, c), dot(l, l), dot(c, l));
+                    let det = a11 * a22 - a12 * a12;
+                    let w = 0.25 * det.max(0.0).sqrt();
+                    area[nodes[CORNER_NODE[q]]] += w;
+                    // Contravariant conductivity.
+                    let (mut s11, mut s22, s12) = (sigma.across * a22 / det, sigma.across * a11 / det, -sigma.across * a12 / det);
+                    match sigma.fibre {
+                        FibreDirection::Around => s11 += (sigma.along - sigma.across) / a11,
+                        FibreDirection::Along => s22 += (sigma.along - sigma.across) / a22,
+                    }
+                    // d1 = φ[cb] − φ[ca], d2 = φ[lb] − φ[la]; K += w Bᵀ σ B.
+                    let (ca, cb) = ends[ci];
+                    let (la, lb) = ends[2 + li];
+                    let b = [[(cb, 1.0), (ca, -1.0)], [(lb, 1.0), (la, -1.0)]];
+                    let s = [[s11, s12], [s12, s22]];
+                    for (al, row) in b.iter().enumerate() {
+                        for &(nu, bu) in row {
+                            for (be, col) in b.iter().enumerate() {
+                                for &(nv, bv) in col {
+                                    stencil[nu][slot(&grid, nu, nv)] -= w * bu * s[al][be] * bv;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        for (st, &a) in stencil.iter_mut().zip(&area) {
+            for c in st.iter_mut() {
+                *c /= a;
+            }
+        }
+        Self { grid, stencil, area }
+    }
+
+    /// `out = L φ` (µA/cm² for φ in mV and σ in mS). Parallel over rings, deterministic.
+    pub fn apply(&self, phi: &[f64], out: &mut [f64]) {
+        let g = self.grid;
+        let n1 = g.n1;
+        out.par_chunks_mut(n1).enumerate().for_each(|(j, row)| {
+            let jm = if j > 0 { j - 1 } else { j };
+            let jp = if j + 1 < g.n2 { j + 1 } else { j };
+            for (i, o) in row.iter_mut().enumerate() {
+                let st = &self.stencil[i + n1 * j];
+                let im = if i == 0 { n1 - 1 } else { i - 1 };
+                let ip = if i + 1 == n1 { 0 } else { i + 1 };
+                let r = |jj: usize| [phi[im + n1 * jj], phi[i + n1 * jj], phi[ip + n1 * jj]];
+                let (a, b, c) = (r(jm), r(j), r(jp));
+                // Slots of a missing ring are zero, so the clamped index is harmless.
+                *o = st[0] * a[0] + st[1] * a[1] + st[2] * a[2] + st[3] * b[0] + st[4] * b[1] + st[5] * b[2]
+                    + st[6] * c[0] + st[7] * c[1] + st[8] * c[2];
+            }
+        });
+    }
+
+    /// Nodal current areas (cm²) used as control volumes.
+    pub fn areas(&self) -> &[f64] {
+        &self.area
+    }
+
+    /// Gershgorin bound of the spectral radius of `L` (1/ms per µF/cm²): an explicit Euler
+    /// step `φ += dt/C_m · Lφ` is stable for `dt ≤ 2 C_m / bound`.
+    pub fn spectral_bound(&self) -> f64 {
+        self.stencil.iter().map(|s| s.iter().map(|c| c.abs()).sum::<f64>()).fold(0.0, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{build, thirds, Cylinder, Sides, Sphere};
+
+    fn max_err_interior(grid: Grid, x: &[V3], sigma: Conductivity, f: impl Fn(V3) -> (f64, f64), skip: usize) -> f64 {
+        let op = SurfaceDiffusion::new(grid, x, sigma);
+        let phi: Vec<f64> = x.iter().map(|p| f(*p).0).collect();
+        let mut out = vec![0.0; grid.nodes()];
+        op.apply(&phi, &mut out);
+        let mut e: f64 = 0.0;
+        for j in skip..grid.n2 - skip {
+            for i in 0..grid.n1 {
+                let k = grid.idx(i, j);
+                e = e.max((out[k] - f(x[k]).1).abs());
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn conserves_charge_and_annihilates_constants() {
+        let g = Grid::new(12, 9);
+        let s = build(&Sphere { radius: 2.0, opening: 0.8 }, g, &thirds(), Sides::None).unwrap();
+        let op = SurfaceDiffusion::new(g, &s.x, Conductivity { fibre: FibreDirection::Along, along: 2.0, across: 0.3 });
+        let mut out = vec![0.0; g.nodes()];
+        op.apply(&vec![3.0; g.nodes()], &mut out);
+        assert!(out.iter().all(|v| v.abs() < 1e-12));
+        let phi: Vec<f64> = (0..g.nodes()).map(|k| (k as f64 * 0.7).sin()).collect();
+        op.apply(&phi, &mut out);
+        let total: f64 = out.iter().zip(op.areas()).map(|(o, a)| o * a).sum();
+        assert!(total.abs() < 1e-12, "charge {total}");
+    }
+
+    #[test]
+    fn sphere_laplacian_converges_at_second_order() {
+        // φ = x/R on a sphere: Δ_Γ φ = −2φ/R² (an l = 1 harmonic, not axisymmetric).
+        let r = 1.5;
+        let iso = Conductivity { fibre: FibreDirection::Around, along: 0.7, across: 0.7 };
+        let mut errs = vec![];
+        for n in [16usize, 32, 64] {
+            let g = Grid::new(n, n / 2 + 1);
+            let s = build(&Sphere { radius: r, opening: 0.5 }, g, &thirds(), Sides::None).unwrap();
+            errs.push(max_err_interior(g, &s.x, iso, |p| (p[0] / r, -2.0 * 0.7 * p[0] / (r * r * r)), 1));
+        }
+        let orders: Vec<f64> = errs.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        println!("errors {errs:?}, orders {orders:.3?}");
+        assert!(orders[1] > 1.8, "errors {errs:?}, orders {orders:?}");
+    }
+
+    #[test]
+    fn anisotropic_cylinder_laplacian_converges_at_second_order() {
+        // Fibres along the axis: L φ = σ_t φ_θθ / R² + σ_f φ_zz.
+        let (r, len) = (1.0, 6.0);
+        let an = Conductivity { fibre: FibreDirection::Along, along: 1.0, across: 0.1 };
+        let mut errs = vec![];
+        for n in [16usize, 32, 64] {
+            let g = Grid::new(n, 6 * n / 6 + 1);
+            let s = build(&Cylinder { radius: r, length: len }, g, &thirds(), Sides::None).unwrap();
+            let kz = 2.0 * std::f64::consts::PI / len;
+            errs.push(max_err_interior(
+                g,
+                &s.x,
+                an,
+                |p| {
+                    let th = p[1].atan2(p[0]);
+                    let v = (2.0 * th).cos() * (kz * p[2]).sin();
+                    (v, -(0.1 * 4.0 / (r * r) + 1.0 * kz * kz) * v)
+                },
+                1,
+            ));
+        }
+        let orders: Vec<f64> = errs.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        println!("errors {errs:?}, orders {orders:.3?}");
+        assert!(orders[1] > 1.8, "errors {errs:?}, orders {orders:?}");
+    }
+}

@@ -1,0 +1,4 @@
+//! Electrical activity of the two smooth-muscle layers (paper eqs 8–14): cell kinetics,
+//! surface propagation, the nonlocal bidomain term, pacemakers.
+
+pub mod diffusion;
