@@ -73,7 +73,12 @@ impl SurfaceDiffusion {
                 let nodes = grid.cell_nodes(i, j);
                 let e = cell_edges(&gather(&grid, x, i, j));
                 // Edge endpoints as node indices: c0 = p00→p10, c1 = p01→p11, l0 = p00→p01, l1 = p10→p11.
-                let ends = [(nodes[0], nodes[1]), (nodes[2], nodes[3]), (nodes[0], nodes[2]), (nodes[1], nodes[3])];
+                let ends = [
+                    (nodes[0], nodes[1]),
+                    (nodes[2], nodes[3]),
+                    (nodes[0], nodes[2]),
+                    (nodes[1], nodes[3]),
+                ];
                 for (q, &(ci, li)) in CORNER_EDGES.iter().enumerate() {
                     let (c, l) = (e[ci], e[2 + li]);
                     let (a11, a22, a12) = (dot(c, c), dot(l, l), dot(c, l));
@@ -81,7 +86,11 @@ impl SurfaceDiffusion {
                     let w = 0.25 * det.max(0.0).sqrt();
                     area[nodes[CORNER_NODE[q]]] += w;
                     // Contravariant conductivity.
-                    let (mut s11, mut s22, s12) = (sigma.across * a22 / det, sigma.across * a11 / det, -sigma.across * a12 / det);
+                    let (mut s11, mut s22, s12) = (
+                        sigma.across * a22 / det,
+                        sigma.across * a11 / det,
+                        -sigma.across * a12 / det,
+                    );
                     match sigma.fibre {
                         FibreDirection::Around => s11 += (sigma.along - sigma.across) / a11,
                         FibreDirection::Along => s22 += (sigma.along - sigma.across) / a22,
@@ -108,7 +117,11 @@ impl SurfaceDiffusion {
                 *c /= a;
             }
         }
-        Self { grid, stencil, area }
+        Self {
+            grid,
+            stencil,
+            area,
+        }
     }
 
     /// `out = L φ` (µA/cm² for φ in mV and σ in mS). Parallel over rings, deterministic.
@@ -125,8 +138,15 @@ impl SurfaceDiffusion {
                 let r = |jj: usize| [phi[im + n1 * jj], phi[i + n1 * jj], phi[ip + n1 * jj]];
                 let (a, b, c) = (r(jm), r(j), r(jp));
                 // Slots of a missing ring are zero, so the clamped index is harmless.
-                *o = st[0] * a[0] + st[1] * a[1] + st[2] * a[2] + st[3] * b[0] + st[4] * b[1] + st[5] * b[2]
-                    + st[6] * c[0] + st[7] * c[1] + st[8] * c[2];
+                *o = st[0] * a[0]
+                    + st[1] * a[1]
+                    + st[2] * a[2]
+                    + st[3] * b[0]
+                    + st[4] * b[1]
+                    + st[5] * b[2]
+                    + st[6] * c[0]
+                    + st[7] * c[1]
+                    + st[8] * c[2];
             }
         });
     }
@@ -139,7 +159,10 @@ impl SurfaceDiffusion {
     /// Gershgorin bound of the spectral radius of `L` (1/ms per µF/cm²): an explicit Euler
     /// step `φ += dt/C_m · Lφ` is stable for `dt ≤ 2 C_m / bound`.
     pub fn spectral_bound(&self) -> f64 {
-        self.stencil.iter().map(|s| s.iter().map(|c| c.abs()).sum::<f64>()).fold(0.0, f64::max)
+        self.stencil
+            .iter()
+            .map(|s| s.iter().map(|c| c.abs()).sum::<f64>())
+            .fold(0.0, f64::max)
     }
 }
 
@@ -148,7 +171,13 @@ mod tests {
     use super::*;
     use crate::geometry::{build, thirds, Cylinder, Sides, Sphere};
 
-    fn max_err_interior(grid: Grid, x: &[V3], sigma: Conductivity, f: impl Fn(V3) -> (f64, f64), skip: usize) -> f64 {
+    fn max_err_interior(
+        grid: Grid,
+        x: &[V3],
+        sigma: Conductivity,
+        f: impl Fn(V3) -> (f64, f64),
+        skip: usize,
+    ) -> f64 {
         let op = SurfaceDiffusion::new(grid, x, sigma);
         let phi: Vec<f64> = x.iter().map(|p| f(*p).0).collect();
         let mut out = vec![0.0; grid.nodes()];
@@ -166,8 +195,25 @@ mod tests {
     #[test]
     fn conserves_charge_and_annihilates_constants() {
         let g = Grid::new(12, 9);
-        let s = build(&Sphere { radius: 2.0, opening: 0.8 }, g, &thirds(), Sides::None).unwrap();
-        let op = SurfaceDiffusion::new(g, &s.x, Conductivity { fibre: FibreDirection::Along, along: 2.0, across: 0.3 });
+        let s = build(
+            &Sphere {
+                radius: 2.0,
+                opening: 0.8,
+            },
+            g,
+            &thirds(),
+            Sides::None,
+        )
+        .unwrap();
+        let op = SurfaceDiffusion::new(
+            g,
+            &s.x,
+            Conductivity {
+                fibre: FibreDirection::Along,
+                along: 2.0,
+                across: 0.3,
+            },
+        );
         let mut out = vec![0.0; g.nodes()];
         op.apply(&vec![3.0; g.nodes()], &mut out);
         assert!(out.iter().all(|v| v.abs() < 1e-12));
@@ -181,12 +227,31 @@ mod tests {
     fn sphere_laplacian_converges_at_second_order() {
         // φ = x/R on a sphere: Δ_Γ φ = −2φ/R² (an l = 1 harmonic, not axisymmetric).
         let r = 1.5;
-        let iso = Conductivity { fibre: FibreDirection::Around, along: 0.7, across: 0.7 };
+        let iso = Conductivity {
+            fibre: FibreDirection::Around,
+            along: 0.7,
+            across: 0.7,
+        };
         let mut errs = vec![];
         for n in [16usize, 32, 64] {
             let g = Grid::new(n, n / 2 + 1);
-            let s = build(&Sphere { radius: r, opening: 0.5 }, g, &thirds(), Sides::None).unwrap();
-            errs.push(max_err_interior(g, &s.x, iso, |p| (p[0] / r, -2.0 * 0.7 * p[0] / (r * r * r)), 1));
+            let s = build(
+                &Sphere {
+                    radius: r,
+                    opening: 0.5,
+                },
+                g,
+                &thirds(),
+                Sides::None,
+            )
+            .unwrap();
+            errs.push(max_err_interior(
+                g,
+                &s.x,
+                iso,
+                |p| (p[0] / r, -2.0 * 0.7 * p[0] / (r * r * r)),
+                1,
+            ));
         }
         let orders: Vec<f64> = errs.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
         println!("errors {errs:?}, orders {orders:.3?}");
@@ -197,11 +262,24 @@ mod tests {
     fn anisotropic_cylinder_laplacian_converges_at_second_order() {
         // Fibres along the axis: L φ = σ_t φ_θθ / R² + σ_f φ_zz.
         let (r, len) = (1.0, 6.0);
-        let an = Conductivity { fibre: FibreDirection::Along, along: 1.0, across: 0.1 };
+        let an = Conductivity {
+            fibre: FibreDirection::Along,
+            along: 1.0,
+            across: 0.1,
+        };
         let mut errs = vec![];
         for n in [16usize, 32, 64] {
             let g = Grid::new(n, 6 * n / 6 + 1);
-            let s = build(&Cylinder { radius: r, length: len }, g, &thirds(), Sides::None).unwrap();
+            let s = build(
+                &Cylinder {
+                    radius: r,
+                    length: len,
+                },
+                g,
+                &thirds(),
+                Sides::None,
+            )
+            .unwrap();
             let kz = 2.0 * std::f64::consts::PI / len;
             errs.push(max_err_interior(
                 g,

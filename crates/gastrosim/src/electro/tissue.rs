@@ -1,0 +1,315 @@
+//! The tissue: one layer per smooth-muscle syncytium on the surface grid, each with its cell
+//! model, its propagation operator and its pacemakers; and the splitting stepper.
+//!
+//! **State layout.** φ of each layer is one plain slice (what diffusion, outputs and the
+//! coupling read); the other state variables are stored ring by ring, variable-major within a
+//! ring (`other[(j·(n−1) + v−1)·n1 + i]`), so the reaction loop runs in parallel over rings on
+//! contiguous slices with no allocation.
+//!
+//! **Splitting (Godunov, first order).** One step of `dt`: (1) the stimulus of every active
+//! pacemaker is set on its nodes; (2) reaction: every node's cell advances by `dt` with
+//! [`CellModel::step`] (Rush–Larsen gates) and its stimulus; (3) propagation: `n_sub` explicit
+//! Euler sub-steps `φ += (dt/n_sub)/C_m · I_m(φ)`, where `n_sub` keeps each sub-step below
+//! `safety` × the explicit limit `2 C_m / ρ(L)` (ρ bounded by Gershgorin) — multirate, so the
+//! reaction step is chosen for accuracy only; (4) activation times (first upward crossing of
+//! the threshold) are recorded.
+
+use super::cell::{CellModel, MAX_STATE};
+use super::diffusion::SurfaceDiffusion;
+use crate::grid::Grid;
+use rayon::prelude::*;
+
+/// The transmembrane current operator of a layer.
+#[derive(Debug, Clone)]
+pub enum Propagation {
+    /// `I_m = L_eff φ`, a local surface diffusion (eq 14, and eq 10 with equal anisotropy
+    /// ratios).
+    Local(SurfaceDiffusion),
+}
+
+impl Propagation {
+    /// `out = I_m(φ)` (µA/cm²).
+    #[inline]
+    pub fn apply(&mut self, phi: &[f64], out: &mut [f64]) {
+        match self {
+            Propagation::Local(op) => op.apply(phi, out),
+        }
+    }
+    /// Bound of the spectral radius of the operator (mS/cm² per unit φ).
+    pub fn spectral_bound(&self) -> f64 {
+        match self {
+            Propagation::Local(op) => op.spectral_bound(),
+        }
+    }
+}
+
+/// One smooth-muscle layer.
+#[derive(Debug, Clone)]
+pub struct Layer<M: CellModel> {
+    /// Layer name (`circular` or `longitudinal`), used in output names.
+    pub name: String,
+    /// The cell model.
+    pub model: M,
+    /// Membrane potential φ (mV), one entry per node.
+    pub phi: Vec<f64>,
+    /// Applied stimulus current density per node (µA/cm²).
+    pub stim: Vec<f64>,
+    /// Activation time per node (ms); NaN until φ first crosses the threshold upwards.
+    pub act: Vec<f64>,
+    other: Vec<f64>,
+    prop: Propagation,
+    current: Vec<f64>,
+    grid: Grid,
+}
+
+impl<M: CellModel> Layer<M> {
+    /// A layer at rest.
+    pub fn new(name: &str, grid: Grid, model: M, prop: Propagation) -> Self {
+        let n = grid.nodes();
+        let ns = model.n_state();
+        let rest = model.resting_state();
+        let mut other = vec![0.0; n * (ns - 1)];
+        for j in 0..grid.n2 {
+            for v in 1..ns {
+                let base = (j * (ns - 1) + v - 1) * grid.n1;
+                other[base..base + grid.n1].fill(rest[v]);
+            }
+        }
+        Self {
+            name: name.into(),
+            phi: vec![rest[0]; n],
+            stim: vec![0.0; n],
+            act: vec![f64::NAN; n],
+            other,
+            prop,
+            current: vec![0.0; n],
+            grid,
+            model,
+        }
+    }
+
+    /// The values of state variable `v` (0 = φ) at every node (a copy, for outputs).
+    pub fn variable(&self, v: usize) -> Vec<f64> {
+        if v == 0 {
+            return self.phi.clone();
+        }
+        let (n1, ns) = (self.grid.n1, self.model.n_state());
+        let mut out = vec![0.0; self.grid.nodes()];
+        for j in 0..self.grid.n2 {
+            let base = (j * (ns - 1) + v - 1) * n1;
+            out[j * n1..(j + 1) * n1].copy_from_slice(&self.other[base..base + n1]);
+        }
+        out
+    }
+
+    /// Index of the state variable called `name`, if the model has one.
+    pub fn variable_index(&self, name: &str) -> Option<usize> {
+        self.model.state_names().iter().position(|n| *n == name)
+    }
+
+    /// The full state of node `k`.
+    pub fn node_state(&self, k: usize) -> [f64; MAX_STATE] {
+        let (n1, ns) = (self.grid.n1, self.model.n_state());
+        let (i, j) = self.grid.ij(k);
+        let mut y = [0.0; MAX_STATE];
+        y[0] = self.phi[k];
+        for (v, yv) in y.iter_mut().enumerate().take(ns).skip(1) {
+            *yv = self.other[(j * (ns - 1) + v - 1) * n1 + i];
+        }
+        y
+    }
+
+    /// Reaction sub-step of `dt` (ms) at every node.
+    pub fn reaction(&mut self, dt: f64) {
+        let (n1, ns) = (self.grid.n1, self.model.n_state());
+        let model = &self.model;
+        let stim = &self.stim;
+        let w = (ns - 1) * n1;
+        let body = |(j, (phi, oth)): (usize, (&mut [f64], &mut [f64]))| {
+            for i in 0..n1 {
+                let mut y = [0.0; MAX_STATE];
+                y[0] = phi[i];
+                for v in 1..ns {
+                    y[v] = oth[(v - 1) * n1 + i];
+                }
+                model.step(&mut y, dt, stim[i + n1 * j]);
+                phi[i] = y[0];
+                for v in 1..ns {
+                    oth[(v - 1) * n1 + i] = y[v];
+                }
+            }
+        };
+        if w == 0 {
+            self.phi
+                .par_chunks_mut(n1)
+                .enumerate()
+                .for_each(|(j, phi)| {
+                    for i in 0..n1 {
+                        let mut y = [0.0; MAX_STATE];
+                        y[0] = phi[i];
+                        model.step(&mut y, dt, stim[i + n1 * j]);
+                        phi[i] = y[0];
+                    }
+                });
+        } else {
+            self.phi
+                .par_chunks_mut(n1)
+                .zip(self.other.par_chunks_mut(w))
+                .enumerate()
+                .for_each(body);
+        }
+    }
+
+    /// Propagation over `dt` (ms) in `n_sub` explicit sub-steps.
+    pub fn propagate(&mut self, dt: f64, n_sub: usize) {
+        let h = dt / n_sub as f64 / self.model.c_m();
+        for _ in 0..n_sub {
+            self.prop.apply(&self.phi, &mut self.current);
+            let cur = &self.current;
+            self.phi
+                .par_iter_mut()
+                .zip(cur.par_iter())
+                .for_each(|(p, c)| *p += h * c);
+        }
+    }
+
+    /// Largest stable explicit propagation sub-step (ms).
+    pub fn propagation_dt_limit(&self) -> f64 {
+        let b = self.prop.spectral_bound();
+        if b > 0.0 {
+            2.0 * self.model.c_m() / b
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Record activation times at time `t` (ms); returns the index of a non-finite node, if any.
+    pub fn record_activation(&mut self, t: f64, threshold: f64) -> Option<usize> {
+        let bad = self.phi.par_iter().position_first(|p| !p.is_finite());
+        self.act
+            .par_iter_mut()
+            .zip(self.phi.par_iter())
+            .for_each(|(a, &p)| {
+                if a.is_nan() && p >= threshold {
+                    *a = t;
+                }
+            });
+        bad
+    }
+}
+
+/// A pacemaker: a stimulus train applied to a patch of nodes of one layer.
+#[derive(Debug, Clone)]
+pub struct Pacemaker {
+    /// Index of the layer.
+    pub layer: usize,
+    /// Stimulated nodes.
+    pub nodes: Vec<usize>,
+    /// The train.
+    pub train: super::single_cell::StimulusTrain,
+}
+
+/// Errors of the tissue stepper.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TissueError {
+    /// φ went non-finite.
+    #[error("non-finite phi in the {layer} layer at t = {t_ms:.4} ms at node (i = {i}, j = {j}): reduce electro.dt_ms (now {dt_ms}) or the stimulus amplitude")]
+    NonFinite {
+        /// Layer name.
+        layer: String,
+        /// Time (ms).
+        t_ms: f64,
+        /// Node around.
+        i: usize,
+        /// Ring.
+        j: usize,
+        /// Step (ms).
+        dt_ms: f64,
+    },
+}
+
+/// The layers, pacemakers and clock of the electrical model.
+#[derive(Debug, Clone)]
+pub struct Tissue<M: CellModel> {
+    /// Layers.
+    pub layers: Vec<Layer<M>>,
+    /// Pacemakers.
+    pub pacemakers: Vec<Pacemaker>,
+    /// Time (ms).
+    pub t: f64,
+    /// Reaction step (ms).
+    pub dt: f64,
+    /// Propagation sub-steps per step, per layer.
+    pub n_sub: Vec<usize>,
+    /// Activation threshold (mV).
+    pub threshold: f64,
+    /// Steps taken.
+    pub steps: u64,
+}
+
+impl<M: CellModel> Tissue<M> {
+    /// Assemble; `safety` ∈ (0, 1] is the fraction of the explicit propagation limit used by
+    /// each sub-step.
+    pub fn new(
+        layers: Vec<Layer<M>>,
+        pacemakers: Vec<Pacemaker>,
+        dt: f64,
+        safety: f64,
+        threshold: f64,
+    ) -> Self {
+        let n_sub = layers
+            .iter()
+            .map(|l| ((dt / (safety * l.propagation_dt_limit())).ceil() as usize).max(1))
+            .collect();
+        Self {
+            layers,
+            pacemakers,
+            t: 0.0,
+            dt,
+            n_sub,
+            threshold,
+            steps: 0,
+        }
+    }
+
+    fn set_stimuli(&mut self) {
+        let t = self.t;
+        for p in &self.pacemakers {
+            for &k in &p.nodes {
+                self.layers[p.layer].stim[k] = 0.0;
+            }
+        }
+        for p in &self.pacemakers {
+            // The mean current over the step, so that a pulse shorter than dt or off the step
+            // grid delivers its exact charge.
+            let c = p.train.mean_current(t, t + self.dt);
+            for &k in &p.nodes {
+                self.layers[p.layer].stim[k] += c;
+            }
+        }
+    }
+
+    /// Advance one step.
+    pub fn step(&mut self) -> Result<(), TissueError> {
+        self.set_stimuli();
+        let dt = self.dt;
+        let t_new = self.t + dt;
+        for (l, layer) in self.layers.iter_mut().enumerate() {
+            layer.reaction(dt);
+            layer.propagate(dt, self.n_sub[l]);
+            if let Some(k) = layer.record_activation(t_new, self.threshold) {
+                let (i, j) = layer.grid.ij(k);
+                return Err(TissueError::NonFinite {
+                    layer: layer.name.clone(),
+                    t_ms: t_new,
+                    i,
+                    j,
+                    dt_ms: dt,
+                });
+            }
+        }
+        self.t = t_new;
+        self.steps += 1;
+        Ok(())
+    }
+}
