@@ -164,14 +164,35 @@ fn run_cmd(
                 "simulated   {:.4} s in {} steps, {:.2} s wall, {:.3e} node-steps/s",
                 s.t_end, s.steps, s.wall_s, s.node_steps_per_s
             );
-            println!(
-                "pressure    {:.4} kPa   volume {:.1} mL (reference {:.1} mL)",
-                s.pressure_kpa, s.volume_ml, s.reference_volume_ml
-            );
-            println!(
-                "residual    {:.2e}   wrinkled area fraction {:.3}",
-                s.equilibrium_residual, s.wrinkled_fraction
-            );
+            match (&s.electro, s.equilibrium_residual) {
+                (Some(e), _) => {
+                    println!(
+                        "model       {}  dt {} ms  sub-steps {:?}",
+                        e.model, e.dt_ms, e.substeps
+                    );
+                    println!(
+                        "activated   {:?} (threshold {})",
+                        e.activated_fraction, e.activation_threshold
+                    );
+                    for (name, p) in &e.probes {
+                        println!(
+                            "probe       {name:<12} node {:?} ({}) activation (s): {:?}",
+                            p.node, p.region, p.activation_s
+                        );
+                    }
+                }
+                (None, Some(r)) => {
+                    println!(
+                        "pressure    {:.4} kPa   volume {:.1} mL (reference {:.1} mL)",
+                        s.pressure_kpa, s.volume_ml, s.reference_volume_ml
+                    );
+                    println!(
+                        "residual    {r:.2e}   wrinkled area fraction {:.3}",
+                        s.wrinkled_fraction
+                    );
+                }
+                (None, None) => {}
+            }
             println!(
                 "{:<10} {:>10} {:>10} {:>10}  unit",
                 "field", "min", "mean", "max"

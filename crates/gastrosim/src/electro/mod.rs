@@ -3,6 +3,9 @@
 
 pub mod cell;
 pub mod diffusion;
+pub mod hh1952;
+pub mod model;
 pub mod nagumo;
 pub mod single_cell;
+pub mod smooth_muscle;
 pub mod tissue;

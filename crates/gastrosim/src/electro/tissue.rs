@@ -59,6 +59,7 @@ pub struct Layer<M: CellModel> {
     other: Vec<f64>,
     prop: Propagation,
     current: Vec<f64>,
+    prev: Vec<f64>,
     grid: Grid,
 }
 
@@ -83,6 +84,7 @@ impl<M: CellModel> Layer<M> {
             other,
             prop,
             current: vec![0.0; n],
+            prev: vec![rest[0]; n],
             grid,
             model,
         }
@@ -119,8 +121,10 @@ impl<M: CellModel> Layer<M> {
         y
     }
 
-    /// Reaction sub-step of `dt` (ms) at every node.
+    /// Reaction sub-step of `dt` (ms) at every node (φ at the start of the step is kept for
+    /// the activation-time interpolation).
     pub fn reaction(&mut self, dt: f64) {
+        self.prev.copy_from_slice(&self.phi);
         let (n1, ns) = (self.grid.n1, self.model.n_state());
         let model = &self.model;
         let stim = &self.stim;
@@ -183,17 +187,23 @@ impl<M: CellModel> Layer<M> {
         }
     }
 
-    /// Record activation times at time `t` (ms); returns the index of a non-finite node, if any.
-    pub fn record_activation(&mut self, t: f64, threshold: f64) -> Option<usize> {
+    /// Record activation times for the step that ended at `t` (ms) and lasted `dt`: the
+    /// first upward crossing of `threshold`, linearly interpolated within the step. Returns
+    /// the index of a non-finite node, if any.
+    pub fn record_activation(&mut self, t: f64, dt: f64, threshold: f64) -> Option<usize> {
         let bad = self.phi.par_iter().position_first(|p| !p.is_finite());
-        self.act
-            .par_iter_mut()
-            .zip(self.phi.par_iter())
-            .for_each(|(a, &p)| {
-                if a.is_nan() && p >= threshold {
-                    *a = t;
-                }
-            });
+        let (phi, prev) = (&self.phi, &self.prev);
+        self.act.par_iter_mut().enumerate().for_each(|(k, a)| {
+            let (p, q) = (phi[k], prev[k]);
+            if a.is_nan() && p >= threshold {
+                let f = if p > q && q < threshold {
+                    (threshold - q) / (p - q)
+                } else {
+                    1.0
+                };
+                *a = t - dt + f * dt;
+            }
+        });
         bad
     }
 }
@@ -297,7 +307,7 @@ impl<M: CellModel> Tissue<M> {
         for (l, layer) in self.layers.iter_mut().enumerate() {
             layer.reaction(dt);
             layer.propagate(dt, self.n_sub[l]);
-            if let Some(k) = layer.record_activation(t_new, self.threshold) {
+            if let Some(k) = layer.record_activation(t_new, dt, self.threshold) {
                 let (i, j) = layer.grid.ij(k);
                 return Err(TissueError::NonFinite {
                     layer: layer.name.clone(),

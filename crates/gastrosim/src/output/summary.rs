@@ -28,11 +28,12 @@ pub struct Stats {
     pub max: f64,
 }
 
-/// Statistics of `values` over the nodes where `select` is true, weighted by `area`.
+/// Statistics of the finite `values` over the nodes where `select` is true, weighted by
+/// `area` (non-finite entries, e.g. the NaN of a node never activated, are skipped).
 pub fn stats(values: &[f64], area: &[f64], select: impl Fn(usize) -> bool) -> Option<Stats> {
     let (mut lo, mut hi, mut s, mut w) = (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0.0);
     for (k, (&v, &a)) in values.iter().zip(area).enumerate() {
-        if !select(k) {
+        if !select(k) || !v.is_finite() {
             continue;
         }
         lo = lo.min(v);

@@ -9,6 +9,11 @@ use crate::mechanics::{self, EndCondition, Law, Membrane, Pressure, PressureLaw,
 use crate::units;
 use serde::{Deserialize, Serialize};
 
+mod electro;
+pub use electro::{
+    CellKind, ElectroSpec, LayerName, LayerSpec, Location, PacemakerSpec, ProbeSpec,
+};
+
 /// Errors in a scenario: parse errors and invalid values, each naming the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {
@@ -93,6 +98,15 @@ pub struct Scenario {
     /// Output schedule.
     #[serde(default)]
     pub output: OutputSpec,
+    /// Electrical activity (absent: mechanics only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub electro: Option<ElectroSpec>,
+    /// Pacemakers (`[[pacemaker]]` tables).
+    #[serde(default, rename = "pacemaker", skip_serializing_if = "Vec::is_empty")]
+    pub pacemakers: Vec<PacemakerSpec>,
+    /// Probes (`[[probe]]` tables).
+    #[serde(default, rename = "probe", skip_serializing_if = "Vec::is_empty")]
+    pub probes: Vec<ProbeSpec>,
 }
 
 /// Kind of reference surface.
@@ -314,6 +328,8 @@ pub enum TimeMode {
     Relax,
     /// Explicit dynamics with the physical masses and viscosity.
     Dynamic,
+    /// No mechanics: the surface stays at its reference shape (electrical runs).
+    Frozen,
 }
 
 /// `[time]`.
@@ -360,6 +376,11 @@ pub struct OutputSpec {
     pub vtk: bool,
     /// Write PNG maps of the final state in `maps/`.
     pub maps: bool,
+    /// Also write PNG maps at these times (s), in `maps/t_<time>s/`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub maps_at_s: Vec<f64>,
+    /// Sampling interval of `probes.csv` (ms).
+    pub probe_every_ms: f64,
 }
 
 impl Default for OutputSpec {
@@ -368,6 +389,8 @@ impl Default for OutputSpec {
             every_s: None,
             vtk: true,
             maps: true,
+            maps_at_s: Vec::new(),
+            probe_every_ms: 1.0,
         }
     }
 }
@@ -377,12 +400,17 @@ pub const BUILTINS: &[(&str, &str, &str)] = &[
     (
         "inflation",
         "Paper §5.1: the stomach inflated to static equilibrium",
-        include_str!("../../../scenarios/inflation.toml"),
+        include_str!("../../../../scenarios/inflation.toml"),
     ),
     (
         "cylinder",
         "A long clamped cylinder under pressure (hoop equilibrium check)",
-        include_str!("../../../scenarios/cylinder.toml"),
+        include_str!("../../../../scenarios/cylinder.toml"),
+    ),
+    (
+        "cable-hh1952",
+        "Hodgkin–Huxley 1952 axon as a tube: conduction velocity (published 18.8 m/s)",
+        include_str!("../../../../scenarios/cable-hh1952.toml"),
     ),
 ];
 
@@ -545,6 +573,11 @@ impl Scenario {
         if let Some(e) = self.output.every_s {
             finite_gt("output.every_s", e, 0.0)?;
         }
+        for (k, &t) in self.output.maps_at_s.iter().enumerate() {
+            finite_ge(&format!("output.maps_at_s[{k}]"), t, 0.0)?;
+        }
+        finite_gt("output.probe_every_ms", self.output.probe_every_ms, 0.0)?;
+        self.validate_electro()?;
         let geo = &self.geometry;
         let need = |key: &str, v: Option<f64>| -> Result<f64, ScenarioError> {
             v.ok_or_else(|| {
@@ -812,28 +845,28 @@ fn extents(s: &ReferenceSurface) -> (f64, f64) {
     (circ, mer / g.n1 as f64)
 }
 
-fn invalid(key: &str, value: impl std::fmt::Display, allowed: String) -> ScenarioError {
+pub(crate) fn invalid(key: &str, value: impl std::fmt::Display, allowed: String) -> ScenarioError {
     ScenarioError::Invalid {
         key: key.into(),
         value: value.to_string(),
         allowed,
     }
 }
-fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
+pub(crate) fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() {
         Ok(())
     } else {
         Err(invalid(key, v, "must be finite".into()))
     }
 }
-fn finite_ge(key: &str, v: f64, lo: f64) -> Result<(), ScenarioError> {
+pub(crate) fn finite_ge(key: &str, v: f64, lo: f64) -> Result<(), ScenarioError> {
     if v.is_finite() && v >= lo {
         Ok(())
     } else {
         Err(invalid(key, v, format!("must be finite and ≥ {lo}")))
     }
 }
-fn finite_gt(key: &str, v: f64, lo: f64) -> Result<(), ScenarioError> {
+pub(crate) fn finite_gt(key: &str, v: f64, lo: f64) -> Result<(), ScenarioError> {
     if v.is_finite() && v > lo {
         Ok(())
     } else {

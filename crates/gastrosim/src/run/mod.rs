@@ -9,6 +9,9 @@ use crate::scenario::{Scenario, ScenarioError, TimeMode};
 use crate::simulation::{Mode, SimError, Simulation, Stability};
 use crate::units;
 use crate::vec3::{sub, V3};
+
+mod electro;
+pub use electro::{ElectroSummary, ProbeSummary};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -59,13 +62,16 @@ pub enum RunError {
     /// The run started and failed (exit code 1); `summary.json` says `failed`.
     #[error("run failed: {0}")]
     Failed(SimError),
+    /// The electrical run started and failed (exit code 1); `summary.json` says `failed`.
+    #[error("run failed: {0}")]
+    Electro(crate::electro::tissue::TissueError),
 }
 
 impl RunError {
     /// Process exit code: 2 for bad input, 1 for a run that failed after starting.
     pub fn exit_code(&self) -> i32 {
         match self {
-            RunError::Failed(_) => 1,
+            RunError::Failed(_) | RunError::Electro(_) => 1,
             _ => 2,
         }
     }
@@ -109,8 +115,8 @@ pub struct Summary {
     pub reference_volume_ml: f64,
     /// Reference-area fraction of wrinkled quadrature corners.
     pub wrinkled_fraction: f64,
-    /// ‖net force‖ / ‖pressure force‖ on the free nodes at the end.
-    pub equilibrium_residual: f64,
+    /// ‖net force‖ / ‖pressure force‖ on the free nodes at the end (null without mechanics).
+    pub equilibrium_residual: Option<f64>,
     /// Last time step (s).
     pub dt_s: f64,
     /// Last measured stability limit (s).
@@ -126,6 +132,9 @@ pub struct Summary {
         String,
         std::collections::BTreeMap<String, crate::output::summary::Stats>,
     >,
+    /// The electrical model's facts (absent without `[electro]`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub electro: Option<electro::ElectroSummary>,
 }
 
 /// Everything a finished run hands back.
@@ -288,6 +297,12 @@ pub fn setup(scn: &Scenario) -> Result<(Scenario, ReferenceSurface, Simulation),
     let mode = match resolved.time.mode {
         TimeMode::Relax => Mode::Relax,
         TimeMode::Dynamic => Mode::Dynamic,
+        TimeMode::Frozen => return Err(RunError::Scenario(crate::scenario::invalid(
+            "time.mode",
+            "frozen",
+            "has no mechanics to set up (it runs the [electro] section on the reference surface)"
+                .into(),
+        ))),
     };
     let sim = Simulation::new(
         mem,
@@ -305,6 +320,17 @@ pub fn setup(scn: &Scenario) -> Result<(Scenario, ReferenceSurface, Simulation),
 /// Run a scenario and write its outputs into `out`.
 pub fn run(scn: &Scenario, out: &Path, obs: &mut dyn Observer) -> Result<RunOutcome, RunError> {
     prepare_output_dir(out)?;
+    if scn.time.mode == TimeMode::Frozen {
+        return electro::run_frozen(scn, out, obs);
+    }
+    run_mechanics(scn, out, obs)
+}
+
+fn run_mechanics(
+    scn: &Scenario,
+    out: &Path,
+    obs: &mut dyn Observer,
+) -> Result<RunOutcome, RunError> {
     let (resolved, surf, mut sim) = setup(scn)?;
     write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes())?;
     let g = sim.membrane.grid;
@@ -456,13 +482,14 @@ pub fn run(scn: &Scenario, out: &Path, obs: &mut dyn Observer) -> Result<RunOutc
         volume_ml: sim.info.volume / units::ML,
         reference_volume_ml: v_ref / units::ML,
         wrinkled_fraction: nf.wrinkled_fraction,
-        equilibrium_residual: sim.residual,
+        equilibrium_residual: Some(sim.residual),
         dt_s: units::to_seconds(sim.dt),
         stability_dt_s: units::to_seconds(stab.dt_max),
         grid: [g.n1, g.n2],
         units: units_map,
         fields: tables.fields.clone(),
         regions: tables.regions.clone(),
+        electro: None,
     };
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write_atomic(&out.join("summary.json"), json.as_bytes())?;

@@ -1,0 +1,423 @@
+//! The driver of electrical runs on the frozen reference surface (`time.mode = "frozen"`):
+//! pacemakers, splitting steps, probes, frames, maps at chosen times, activation maps.
+
+use super::{Observer, Progress, RunError, RunOutcome, Status, Summary};
+use crate::electro::cell::CellModel;
+use crate::electro::model::Cell;
+use crate::electro::tissue::{Tissue, TissueError};
+use crate::geometry::ReferenceSurface;
+use crate::output::summary::{FieldTables, NamedField};
+use crate::output::{vtk, write_atomic, write_maps, OutputError};
+use crate::scenario::Scenario;
+use crate::units;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Instant;
+
+/// Electrical facts in `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ElectroSummary {
+    /// Cell model.
+    pub model: String,
+    /// Reaction step (ms).
+    pub dt_ms: f64,
+    /// Propagation sub-steps per reaction step, per layer.
+    pub substeps: BTreeMap<String, usize>,
+    /// Explicit propagation limit per layer (ms).
+    pub propagation_limit_ms: BTreeMap<String, f64>,
+    /// Activation threshold (mV, or 1 for Nagumo).
+    pub activation_threshold: f64,
+    /// Fraction of nodes activated, per layer.
+    pub activated_fraction: BTreeMap<String, f64>,
+    /// Per probe: node and first activation time per layer (s; null if never).
+    pub probes: BTreeMap<String, ProbeSummary>,
+}
+
+/// One probe in the summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProbeSummary {
+    /// Grid node `[i, j]`.
+    pub node: [usize; 2],
+    /// Region name.
+    pub region: String,
+    /// Activation time per layer (s), null if the layer never activated there.
+    pub activation_s: BTreeMap<String, Option<f64>>,
+}
+
+fn unit_phi(cell: &Cell) -> &'static str {
+    match cell {
+        Cell::Nagumo(_) => "1",
+        _ => "mV",
+    }
+}
+
+/// Nodal fields of the tissue, named as in the VTK arrays (`phi_c`, `ca_c`, `act_c`, …).
+pub fn electro_fields(tissue: &Tissue<Cell>) -> Vec<NamedField> {
+    let mut out = Vec::new();
+    for layer in &tissue.layers {
+        let s = if layer.name == "circular" { "c" } else { "l" };
+        let leak = |x: String| -> &'static str { Box::leak(x.into_boxed_str()) };
+        out.push(NamedField {
+            name: leak(format!("phi_{s}")),
+            unit: unit_phi(&layer.model),
+            title: leak(format!("Membrane potential φ_{s} ({} layer)", layer.name)),
+            values: layer.phi.clone(),
+        });
+        if let Some(v) = layer.variable_index("ca") {
+            out.push(NamedField {
+                name: leak(format!("ca_{s}")),
+                unit: "µM",
+                title: leak(format!("Free Ca²⁺ ({} layer)", layer.name)),
+                values: layer.variable(v),
+            });
+        }
+        out.push(NamedField {
+            name: leak(format!("act_{s}")),
+            unit: "ms",
+            title: leak(format!("Activation time ({} layer)", layer.name)),
+            values: layer.act.clone(),
+        });
+    }
+    out
+}
+
+fn write_frame(
+    dir: &Path,
+    pvd: &mut vtk::PvdCollection,
+    count: &mut usize,
+    surf: &ReferenceSurface,
+    fields: &[NamedField],
+    t_s: f64,
+) -> Result<(), OutputError> {
+    let name = format!("frame_{:04}.vts", *count);
+    let path = dir.join("fields").join(&name);
+    std::fs::create_dir_all(dir.join("fields")).map_err(|e| OutputError {
+        path: dir.join("fields"),
+        msg: e.to_string(),
+    })?;
+    let region: Vec<i32> = surf.region.iter().map(|&r| r as i32).collect();
+    let mut arrays: Vec<vtk::NamedArray> = fields
+        .iter()
+        .map(|f| vtk::NamedArray {
+            name: f.name,
+            data: vtk::PointArray::Scalar(&f.values),
+        })
+        .collect();
+    arrays.push(vtk::NamedArray {
+        name: "region",
+        data: vtk::PointArray::Int(&region),
+    });
+    let io = |e: vtk::VtkError| OutputError {
+        path: path.clone(),
+        msg: e.to_string(),
+    };
+    vtk::write_vts_at(
+        &path,
+        Some(t_s),
+        surf.grid.n1,
+        surf.grid.n2,
+        &surf.x,
+        &arrays,
+    )
+    .map_err(io)?;
+    pvd.push(t_s, &format!("fields/{name}")).map_err(io)?;
+    *count += 1;
+    Ok(())
+}
+
+struct Probes {
+    names: Vec<(String, usize)>,
+    header: String,
+    rows: String,
+}
+
+impl Probes {
+    fn new(names: Vec<(String, usize)>, tissue: &Tissue<Cell>) -> Self {
+        let mut header = String::from("t (s)");
+        for (n, _) in &names {
+            for layer in &tissue.layers {
+                let s = if layer.name == "circular" { "c" } else { "l" };
+                header.push_str(&format!(",{n}.phi_{s} ({})", unit_phi(&layer.model)));
+                if layer.variable_index("ca").is_some() {
+                    header.push_str(&format!(",{n}.ca_{s} (uM)"));
+                }
+            }
+        }
+        header.push('\n');
+        Self {
+            names,
+            header,
+            rows: String::new(),
+        }
+    }
+    fn sample(&mut self, tissue: &Tissue<Cell>) {
+        use std::fmt::Write;
+        let _ = write!(self.rows, "{:.6}", units::to_seconds(tissue.t));
+        for (_, k) in &self.names {
+            for layer in &tissue.layers {
+                let _ = write!(self.rows, ",{:.6e}", layer.phi[*k]);
+                if let Some(v) = layer.variable_index("ca") {
+                    let _ = write!(self.rows, ",{:.6e}", layer.node_state(*k)[v]);
+                }
+            }
+        }
+        self.rows.push('\n');
+    }
+    fn write(&self, out: &Path) -> Result<(), OutputError> {
+        if self.names.is_empty() {
+            return Ok(());
+        }
+        write_atomic(
+            &out.join("probes.csv"),
+            format!("{}{}", self.header, self.rows).as_bytes(),
+        )
+    }
+}
+
+/// Run an electrical scenario on the frozen reference surface.
+pub(super) fn run_frozen(
+    scn: &Scenario,
+    out: &Path,
+    obs: &mut dyn Observer,
+) -> Result<RunOutcome, RunError> {
+    let resolved = scn.resolved()?;
+    if resolved.electro.is_none() {
+        return Err(RunError::Scenario(crate::scenario::invalid(
+            "time.mode",
+            "frozen",
+            "needs an [electro] section (nothing else moves on a frozen surface)".into(),
+        )));
+    }
+    let surf = resolved.reference_surface()?;
+    let mut tissue = resolved.tissue(&surf, &surf.x)?;
+    let probe_nodes = resolved.probe_nodes(&surf)?;
+    write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes())?;
+    let g = surf.grid;
+    for (l, layer) in tissue.layers.iter().enumerate() {
+        obs.note(&format!(
+            "{} layer: {} × {} nodes, model {}, dt {} ms, {} propagation sub-steps (explicit limit {:.3e} ms)",
+            layer.name,
+            g.n1,
+            g.n2,
+            layer.model.name(),
+            tissue.dt,
+            tissue.n_sub[l],
+            layer.propagation_dt_limit()
+        ));
+    }
+    let t_end = resolved.time.t_end_s * units::SECOND;
+    let every = resolved.output.every_s.map(|s| s * units::SECOND);
+    let mut maps_at: Vec<f64> = resolved
+        .output
+        .maps_at_s
+        .iter()
+        .map(|s| s * units::SECOND)
+        .collect();
+    maps_at.sort_by(f64::total_cmp);
+    let mut next_map = 0;
+    let mut pvd = vtk::PvdCollection::new(out.join("fields.pvd"));
+    let mut frames = 0usize;
+    if resolved.output.vtk {
+        write_frame(
+            out,
+            &mut pvd,
+            &mut frames,
+            &surf,
+            &electro_fields(&tissue),
+            0.0,
+        )?;
+    }
+    let mut probes = Probes::new(probe_nodes, &tissue);
+    probes.sample(&tissue);
+    let probe_every = resolved.output.probe_every_ms;
+    let mut next_probe = probe_every;
+    let mut next_frame = every.unwrap_or(f64::INFINITY);
+    let start = Instant::now();
+    let mut last = Instant::now();
+    let mut failure: Option<TissueError> = None;
+    let area = surf.nodal_areas();
+    while tissue.t < t_end - 1e-9 * t_end.max(1.0) {
+        if let Err(err) = tissue.step() {
+            failure = Some(err);
+            break;
+        }
+        let t = tissue.t;
+        if t >= next_probe - 1e-9 {
+            probes.sample(&tissue);
+            next_probe += probe_every;
+        }
+        if resolved.output.vtk && t >= next_frame - 1e-9 {
+            write_frame(
+                out,
+                &mut pvd,
+                &mut frames,
+                &surf,
+                &electro_fields(&tissue),
+                units::to_seconds(t),
+            )?;
+            probes.write(out)?;
+            next_frame += every.unwrap_or(f64::INFINITY);
+        }
+        while next_map < maps_at.len() && t >= maps_at[next_map] - 1e-9 {
+            let dir = out
+                .join("maps")
+                .join(format!("t_{:.3}s", units::to_seconds(maps_at[next_map])));
+            write_maps(&dir, &surf, &electro_fields(&tissue))?;
+            next_map += 1;
+        }
+        if last.elapsed().as_secs_f64() > 0.25 {
+            last = Instant::now();
+            let wall = start.elapsed().as_secs_f64();
+            obs.progress(&Progress {
+                t_s: units::to_seconds(t),
+                t_end_s: resolved.time.t_end_s,
+                steps: tissue.steps,
+                dt_s: units::to_seconds(tissue.dt),
+                residual: f64::NAN,
+                wall_s: wall,
+                steps_per_s: tissue.steps as f64 / wall.max(1e-9),
+            });
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let fields = electro_fields(&tissue);
+    if failure.is_none()
+        && resolved.output.vtk
+        && frames > 0
+        && pvd.entries().last().map(|e| e.0) != Some(units::to_seconds(tissue.t))
+    {
+        write_frame(
+            out,
+            &mut pvd,
+            &mut frames,
+            &surf,
+            &fields,
+            units::to_seconds(tissue.t),
+        )?;
+    }
+    probes.write(out)?;
+    let tables = FieldTables::new(&fields, &area, &surf.region, &surf.region_names);
+    let mut probe_summary = BTreeMap::new();
+    for (name, k) in &probes.names {
+        let (i, j) = g.ij(*k);
+        let activation_s = tissue
+            .layers
+            .iter()
+            .map(|l| {
+                (
+                    l.name.clone(),
+                    if l.act[*k].is_nan() {
+                        None
+                    } else {
+                        Some(units::to_seconds(l.act[*k]))
+                    },
+                )
+            })
+            .collect();
+        probe_summary.insert(
+            name.clone(),
+            ProbeSummary {
+                node: [i, j],
+                region: surf.region_names[surf.region[*k] as usize].clone(),
+                activation_s,
+            },
+        );
+    }
+    let electro = ElectroSummary {
+        model: tissue
+            .layers
+            .first()
+            .map(|l| l.model.name().to_string())
+            .unwrap_or_default(),
+        dt_ms: tissue.dt,
+        substeps: tissue
+            .layers
+            .iter()
+            .zip(&tissue.n_sub)
+            .map(|(l, n)| (l.name.clone(), *n))
+            .collect(),
+        propagation_limit_ms: tissue
+            .layers
+            .iter()
+            .map(|l| (l.name.clone(), l.propagation_dt_limit()))
+            .collect(),
+        activation_threshold: tissue.threshold,
+        activated_fraction: tissue
+            .layers
+            .iter()
+            .map(|l| {
+                (
+                    l.name.clone(),
+                    l.act.iter().filter(|a| !a.is_nan()).count() as f64 / g.nodes() as f64,
+                )
+            })
+            .collect(),
+        probes: probe_summary,
+    };
+    let mut units_map = BTreeMap::new();
+    for (k, u) in [
+        ("t_end", "s"),
+        ("wall_s", "s"),
+        ("node_steps_per_s", "1/s"),
+        ("volume_ml", "mL"),
+        ("dt_s", "s"),
+    ] {
+        units_map.insert(k.to_string(), u.to_string());
+    }
+    for (k, u) in &tables.units {
+        units_map.insert(format!("fields.{k}"), u.clone());
+    }
+    let v_ref = crate::surface::enclosed_volume_grad(g, &surf.x, crate::surface::centroid(&surf.x))
+        .0
+        .abs();
+    let n_layers = tissue.layers.len().max(1);
+    let summary = Summary {
+        status: if failure.is_some() {
+            Status::Failed
+        } else {
+            Status::Complete
+        },
+        reason: failure.as_ref().map(|e| e.to_string()),
+        scenario: resolved.name.clone(),
+        t_end: units::to_seconds(tissue.t),
+        steps: tissue.steps,
+        wall_s: wall,
+        node_steps_per_s: (g.nodes() * n_layers) as f64 * tissue.steps as f64 / wall.max(1e-9),
+        pressure_kpa: 0.0,
+        volume_ml: v_ref / units::ML,
+        reference_volume_ml: v_ref / units::ML,
+        wrinkled_fraction: 0.0,
+        equilibrium_residual: None,
+        dt_s: units::to_seconds(tissue.dt),
+        stability_dt_s: units::to_seconds(
+            tissue
+                .layers
+                .iter()
+                .map(|l| l.propagation_dt_limit())
+                .fold(f64::INFINITY, f64::min),
+        ),
+        grid: [g.n1, g.n2],
+        units: units_map,
+        fields: tables.fields.clone(),
+        regions: tables.regions.clone(),
+        electro: Some(electro),
+    };
+    let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
+    write_atomic(&out.join("summary.json"), json.as_bytes())?;
+    if let Some(err) = failure {
+        return Err(RunError::Electro(err));
+    }
+    write_atomic(&out.join("regions.csv"), tables.regions_csv().as_bytes())?;
+    if resolved.output.maps {
+        write_maps(&out.join("maps"), &surf, &fields)?;
+    }
+    let x = surf.x.clone();
+    Ok(RunOutcome {
+        summary,
+        surface: surf,
+        x,
+        fields,
+        out: out.to_path_buf(),
+    })
+}
