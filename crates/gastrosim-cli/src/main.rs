@@ -55,6 +55,19 @@ enum Cmd {
     },
     /// List the built-in scenarios.
     Scenarios,
+    /// Run a single cell under a stimulus train: `cell.csv` (every state and current) and
+    /// `cell.png` (φ and Ca²⁺).
+    Cell {
+        /// Cell model: smooth-muscle, hh1952 or nagumo.
+        #[arg(long, default_value = "smooth-muscle")]
+        model: String,
+        /// Output folder.
+        #[arg(long, default_value = "results-cell")]
+        out: PathBuf,
+        /// Override a value, e.g. `--set stimulus.amplitude=40` or `--set smooth_muscle.g_na=12`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
 }
 
 /// A one-line error with an exit code.
@@ -227,6 +240,38 @@ fn run_cmd(
     }
 }
 
+fn cell_cmd(model: &str, out: &std::path::Path, set: &[String]) -> Result<(), Failure> {
+    let bad = |msg: String| Failure { code: 2, msg };
+    let kind: gastrosim::scenario::CellKind =
+        toml::Value::String(model.into()).try_into().map_err(|_| {
+            bad(format!(
+                "--model {model}: unknown cell model (available: smooth-muscle, hh1952, nagumo)"
+            ))
+        })?;
+    let spec = gastrosim::scenario::CellScenario::new(kind, set).map_err(|e| bad(e.to_string()))?;
+    let trace = gastrosim::run::run_cell(&spec, out).map_err(|e| Failure {
+        code: e.exit_code(),
+        msg: e.to_string(),
+    })?;
+    println!("results     {}", out.display());
+    println!(
+        "samples     {} over {} ms (dt {} ms)",
+        trace.t.len(),
+        spec.t_end_ms,
+        spec.dt_ms
+    );
+    for (name, col) in trace.names.iter().zip(&trace.columns) {
+        let (lo, hi) = col
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        let unit = trace.units[trace.names.iter().position(|n| n == name).unwrap_or(0)].clone();
+        println!("{name:<10} min {lo:>12.5}  max {hi:>12.5}  {unit}");
+    }
+    Ok(())
+}
+
 fn main() {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
@@ -254,6 +299,7 @@ fn main() {
             );
             Ok(())
         }),
+        Cmd::Cell { model, out, set } => cell_cmd(&model, &out, &set),
         Cmd::Scenarios => {
             for (name, desc, _) in BUILTINS {
                 println!("{name:<14} {desc}");

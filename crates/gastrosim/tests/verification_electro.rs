@@ -81,3 +81,70 @@ fn nagumo_front_speed_converges_to_the_exact_value() {
     );
     assert!(errs[2] < 0.01, "finest error {}", errs[2]);
 }
+
+/// Conduction velocity (m/s) of the HH-1952 tube between the probes at 2 and 4 cm.
+fn hh_cv(dz: f64, dt: f64) -> f64 {
+    let along = format!("grid.along={}", (6.0 / dz).round() as usize + 1);
+    let dt = format!("electro.dt_ms={dt}");
+    let scn = gastrosim::scenario::Scenario::builtin(
+        "cable-hh1952",
+        &[
+            along,
+            dt,
+            "output.vtk=false".into(),
+            "output.maps=false".into(),
+        ],
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = gastrosim::run::run(&scn, dir.path(), &mut gastrosim::run::Silent).unwrap();
+    let e = out.summary.electro.unwrap();
+    let t = |p: &str| e.probes[p].activation_s["longitudinal"].expect("activated");
+    0.02 / (t("z4cm") - t("z2cm"))
+}
+
+#[test]
+fn hh1952_cable_conducts_near_the_published_velocity() {
+    // Quick check at the scenario's own resolution (dz = 0.02 cm, dt = 0.01 ms); the
+    // refinement table is the release-mode test below.
+    let cv = hh_cv(0.02, 0.01);
+    println!("CV = {cv:.4} m/s (published 18.8)");
+    assert!((cv - 18.8).abs() / 18.8 < 0.06, "CV {cv}");
+}
+
+/// The table of CV against dz and dt (run by CI with `cargo test --release -- --ignored`).
+#[test]
+#[ignore = "slow: release-mode verification"]
+fn hh1952_cable_velocity_converges_within_one_percent() {
+    let mut rows = vec![];
+    for (dz, dt) in [
+        (0.04, 0.005),
+        (0.02, 0.005),
+        (0.01, 0.005),
+        (0.02, 0.01),
+        (0.02, 0.0025),
+        (0.02, 0.00125),
+    ] {
+        let cv = hh_cv(dz, dt);
+        println!(
+            "dz = {dz} cm, dt = {dt} ms: CV = {cv:.4} m/s, error {:+.3} %",
+            100.0 * (cv / 18.8 - 1.0)
+        );
+        rows.push((dz, dt, cv));
+    }
+    // Spatially converged at dz = 0.02 (dz halved changes CV by < 0.1 %).
+    assert!((rows[1].2 - rows[2].2).abs() / rows[2].2 < 1e-3, "{rows:?}");
+    // First order in dt: successive differences halve.
+    let (a, b, c) = (rows[3].2, rows[1].2, rows[4].2);
+    let ratio = (b - a) / (c - b);
+    println!("dt-convergence ratio {ratio:.3} (2 = first order)");
+    assert!(ratio > 1.6 && ratio < 2.5, "ratio {ratio}");
+    let finest = rows[5].2;
+    assert!((finest - 18.8).abs() / 18.8 < 0.01, "finest CV {finest}");
+    let richardson = 2.0 * finest - rows[4].2;
+    println!(
+        "Richardson extrapolation in dt: {richardson:.4} m/s ({:+.3} %)",
+        100.0 * (richardson / 18.8 - 1.0)
+    );
+    assert!((richardson - 18.8).abs() / 18.8 < 0.01);
+}

@@ -71,9 +71,9 @@ impl<M: CellModel> Layer<M> {
         let rest = model.resting_state();
         let mut other = vec![0.0; n * (ns - 1)];
         for j in 0..grid.n2 {
-            for v in 1..ns {
+            for (v, &r) in rest.iter().enumerate().take(ns).skip(1) {
                 let base = (j * (ns - 1) + v - 1) * grid.n1;
-                other[base..base + grid.n1].fill(rest[v]);
+                other[base..base + grid.n1].fill(r);
             }
         }
         Self {

@@ -421,3 +421,56 @@ pub(super) fn run_frozen(
         out: out.to_path_buf(),
     })
 }
+
+/// Run a single cell (`gastrosim cell`): writes `cell.toml`, `cell.csv` (every state
+/// variable and current, with units) and `cell.png` (φ and, where the model has it, Ca²⁺).
+pub fn run_cell(
+    spec: &crate::scenario::CellScenario,
+    out: &Path,
+) -> Result<crate::electro::single_cell::Trace, RunError> {
+    super::prepare_output_dir(out)?;
+    let cell = spec.cell()?;
+    let trace = crate::electro::single_cell::simulate(
+        &cell,
+        &spec.stimulus,
+        spec.dt_ms,
+        spec.t_end_ms,
+        spec.record_every,
+    );
+    write_atomic(&out.join("cell.toml"), spec.to_toml().as_bytes())?;
+    write_atomic(&out.join("cell.csv"), trace.to_csv().as_bytes())?;
+    use crate::output::maps::{write_traces_png, PanelSpec, Series};
+    let phi_label = format!("φ ({})", unit_phi(&cell));
+    let mut panels = vec![PanelSpec {
+        y_label: &phi_label,
+        series: vec![Series {
+            label: "phi",
+            t: &trace.t,
+            y: trace.column("phi").unwrap_or(&[]),
+        }],
+    }];
+    if let Some(ca) = trace.column("ca") {
+        panels.push(PanelSpec {
+            y_label: "[Ca²⁺] (µM)",
+            series: vec![Series {
+                label: "ca",
+                t: &trace.t,
+                y: ca,
+            }],
+        });
+    }
+    let path = out.join("cell.png");
+    write_traces_png(
+        &path,
+        &format!("Single cell: {}", cell.name()),
+        "t (ms)",
+        &panels,
+    )
+    .map_err(|e| {
+        RunError::Output(OutputError {
+            path: path.clone(),
+            msg: e.to_string(),
+        })
+    })?;
+    Ok(trace)
+}

@@ -11,7 +11,7 @@ use crate::units;
 use crate::vec3::{sub, V3};
 
 mod electro;
-pub use electro::{ElectroSummary, ProbeSummary};
+pub use electro::{run_cell, ElectroSummary, ProbeSummary};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;

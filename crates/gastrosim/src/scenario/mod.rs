@@ -9,7 +9,9 @@ use crate::mechanics::{self, EndCondition, Law, Membrane, Pressure, PressureLaw,
 use crate::units;
 use serde::{Deserialize, Serialize};
 
+mod cell;
 mod electro;
+pub use cell::CellScenario;
 pub use electro::{
     CellKind, ElectroSpec, LayerName, LayerSpec, Location, PacemakerSpec, ProbeSpec,
 };
