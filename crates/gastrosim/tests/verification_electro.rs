@@ -148,3 +148,186 @@ fn hh1952_cable_velocity_converges_within_one_percent() {
     );
     assert!((richardson - 18.8).abs() / 18.8 < 0.01);
 }
+
+fn bidomain_layer(grid: Grid, x: &[[f64; 3]], si: [f64; 2], so: [f64; 2]) -> Propagation {
+    use gastrosim::electro::nonlocal::{NonlocalOperator, NonlocalParams};
+    // Longitudinal layer: fibres along s2; directions 1 = around (across), 2 = along.
+    let l0 = SurfaceDiffusion::new(
+        grid,
+        x,
+        Conductivity {
+            fibre: FibreDirection::Along,
+            along: so[1],
+            across: so[0],
+        },
+    );
+    let h1 = gastrosim::vec3::norm(gastrosim::vec3::sub(x[1], x[0]));
+    let h2 = gastrosim::vec3::norm(gastrosim::vec3::sub(x[grid.n1], x[0]));
+    let p = NonlocalParams {
+        n1: grid.n1,
+        n2: grid.n2,
+        h1,
+        h2,
+        sigma_i: si,
+        sigma_o: so,
+    };
+    let nonlocal = Box::new(NonlocalOperator::new(&p).unwrap());
+    Propagation::Bidomain {
+        l0,
+        nonlocal,
+        psi: vec![0.0; grid.nodes()],
+        npsi: vec![0.0; grid.nodes()],
+    }
+}
+
+#[test]
+fn reduced_bidomain_equals_the_full_discrete_bidomain_on_a_cylinder() {
+    // I_m = L_i (L_i + L_0)⁻¹ L_0 φ solved directly (conjugate gradients in the area-weighted
+    // inner product) against the layer's c ψ + N ψ.
+    let grid = Grid::new(16, 13);
+    let surf = build(
+        &Cylinder {
+            radius: 1.0,
+            length: 3.0,
+        },
+        grid,
+        &thirds(),
+        Sides::None,
+    )
+    .unwrap();
+    let (si, so) = ([2e-5, 2e-4], [5e-5, 2e-4]); // unequal anisotropy ratios: μ = (2.5, 1)
+    let mut prop = bidomain_layer(grid, &surf.x, si, so);
+    let li = SurfaceDiffusion::new(
+        grid,
+        &surf.x,
+        Conductivity {
+            fibre: FibreDirection::Along,
+            along: si[1],
+            across: si[0],
+        },
+    );
+    let l0 = SurfaceDiffusion::new(
+        grid,
+        &surf.x,
+        Conductivity {
+            fibre: FibreDirection::Along,
+            along: so[1],
+            across: so[0],
+        },
+    );
+    let lsum = SurfaceDiffusion::new(
+        grid,
+        &surf.x,
+        Conductivity {
+            fibre: FibreDirection::Along,
+            along: si[1] + so[1],
+            across: si[0] + so[0],
+        },
+    );
+    let n = grid.nodes();
+    let phi: Vec<f64> = (0..n)
+        .map(|k| ((k * 37 % 101) as f64 / 101.0 - 0.5) + (k as f64 * 0.3).sin())
+        .collect();
+    let mut psi = vec![0.0; n];
+    l0.apply(&phi, &mut psi);
+    // Solve −L_sum u = −ψ (SPD on the zero-mean subspace in the area-weighted product).
+    let w = lsum.areas().to_vec();
+    let dotw = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .zip(&w)
+            .map(|((x, y), m)| x * y * m)
+            .sum::<f64>()
+    };
+    let mut u = vec![0.0; n];
+    let mut r: Vec<f64> = psi.iter().map(|v| -v).collect();
+    let mut p = r.clone();
+    let mut ap = vec![0.0; n];
+    let mut rr = dotw(&r, &r);
+    for _ in 0..2000 {
+        lsum.apply(&p, &mut ap);
+        for v in ap.iter_mut() {
+            *v = -*v;
+        }
+        let alpha = rr / dotw(&p, &ap);
+        for k in 0..n {
+            u[k] += alpha * p[k];
+            r[k] -= alpha * ap[k];
+        }
+        let rr2 = dotw(&r, &r);
+        if rr2.sqrt() < 1e-15 * dotw(&psi, &psi).sqrt() {
+            break;
+        }
+        for k in 0..n {
+            p[k] = r[k] + rr2 / rr * p[k];
+        }
+        rr = rr2;
+    }
+    let mut exact = vec![0.0; n];
+    li.apply(&u, &mut exact); // u solves L_sum u = ψ
+    let mut got = vec![0.0; n];
+    prop.apply(&phi, &mut got);
+    let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let err = exact
+        .iter()
+        .zip(&got)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+        / scale;
+    println!("reduced vs full discrete bidomain: max relative difference {err:.2e}");
+    assert!(err < 1e-8, "{err:e}");
+    // And the nonlocal part is not negligible here (the test must see it).
+    let local = SurfaceDiffusion::new(
+        grid,
+        &surf.x,
+        Conductivity {
+            fibre: FibreDirection::Along,
+            along: 1e-4,
+            across: si[0] * so[0] / (si[0] + so[0]),
+        },
+    );
+    let mut harm = vec![0.0; n];
+    local.apply(&phi, &mut harm);
+    let diff = exact
+        .iter()
+        .zip(&harm)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+        / scale;
+    println!("harmonic-mean local operator differs by {diff:.2e}");
+    assert!(diff > 1e-3, "the nonlocal part must be visible: {diff:e}");
+}
+
+#[test]
+fn reduced_bidomain_with_equal_ratios_is_exactly_the_local_operator_on_the_stomach() {
+    let scn = gastrosim::scenario::Scenario::builtin(
+        "inflation",
+        &["grid.around=24".into(), "grid.along=20".into()],
+    )
+    .unwrap();
+    let surf = scn.reference_surface().unwrap();
+    let grid = surf.grid;
+    let (si, so) = ([3e-5, 2e-4], [4.5e-5, 3e-4]); // μ = 1.5 in both directions
+    let mut prop = bidomain_layer(grid, &surf.x, si, so);
+    let eff = |a: f64, b: f64| a * b / (a + b);
+    let mut local = Propagation::Local(SurfaceDiffusion::new(
+        grid,
+        &surf.x,
+        Conductivity {
+            fibre: FibreDirection::Along,
+            along: eff(si[1], so[1]),
+            across: eff(si[0], so[0]),
+        },
+    ));
+    let n = grid.nodes();
+    let phi: Vec<f64> = (0..n).map(|k| (k as f64 * 0.77).cos()).collect();
+    let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+    prop.apply(&phi, &mut a);
+    local.apply(&phi, &mut b);
+    let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let err = a
+        .iter()
+        .zip(&b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale;
+    println!("equal ratios: bidomain vs local max relative difference {err:.2e}");
+    assert!(err < 1e-12, "{err:e}");
+}

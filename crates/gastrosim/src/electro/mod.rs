@@ -6,6 +6,7 @@ pub mod diffusion;
 pub mod hh1952;
 pub mod model;
 pub mod nagumo;
+pub mod nonlocal;
 pub mod single_cell;
 pub mod smooth_muscle;
 pub mod tissue;

@@ -16,15 +16,43 @@
 
 use super::cell::{CellModel, MAX_STATE};
 use super::diffusion::SurfaceDiffusion;
+use super::nonlocal::NonlocalOperator;
 use crate::grid::Grid;
 use rayon::prelude::*;
 
 /// The transmembrane current operator of a layer.
-#[derive(Debug, Clone)]
 pub enum Propagation {
     /// `I_m = L_eff φ`, a local surface diffusion (eq 14, and eq 10 with equal anisotropy
     /// ratios).
     Local(SurfaceDiffusion),
+    /// The reduced bidomain of eqs 10–11: `ψ = L_0 φ` (interstitial conductivity, variable
+    /// coefficients, current metric), then `I_m = c ψ + N ψ` with the local coefficient `c`
+    /// and the nonlocal remainder `N` (frozen coefficients; FFT around, DCT-I along).
+    Bidomain {
+        /// `L_0` on the current surface.
+        l0: SurfaceDiffusion,
+        /// The nonlocal operator.
+        nonlocal: Box<NonlocalOperator>,
+        /// Scratch for ψ.
+        psi: Vec<f64>,
+        /// Scratch for N ψ.
+        npsi: Vec<f64>,
+    },
+}
+
+impl std::fmt::Debug for Propagation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Propagation::Local(_) => write!(f, "Propagation::Local"),
+            Propagation::Bidomain { nonlocal, .. } => {
+                write!(
+                    f,
+                    "Propagation::Bidomain {{ c = {} }}",
+                    nonlocal.local_coefficient()
+                )
+            }
+        }
+    }
 }
 
 impl Propagation {
@@ -33,18 +61,33 @@ impl Propagation {
     pub fn apply(&mut self, phi: &[f64], out: &mut [f64]) {
         match self {
             Propagation::Local(op) => op.apply(phi, out),
+            Propagation::Bidomain {
+                l0,
+                nonlocal,
+                psi,
+                npsi,
+            } => {
+                l0.apply(phi, psi);
+                nonlocal.apply_nonlocal(psi, npsi);
+                let c = nonlocal.local_coefficient();
+                out.par_iter_mut()
+                    .zip(psi.par_iter().zip(npsi.par_iter()))
+                    .for_each(|(o, (p, n))| *o = c * p + n);
+            }
         }
     }
-    /// Bound of the spectral radius of the operator (mS/cm² per unit φ).
+    /// Bound of the spectral radius of the operator (mS/cm² per unit φ). For the bidomain
+    /// the multiplier lies between `1/(1+μ1)` and `1/(1+μ2)`, both below 1, so `ρ(L_0)` bounds it.
     pub fn spectral_bound(&self) -> f64 {
         match self {
             Propagation::Local(op) => op.spectral_bound(),
+            Propagation::Bidomain { l0, .. } => l0.spectral_bound(),
         }
     }
 }
 
 /// One smooth-muscle layer.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Layer<M: CellModel> {
     /// Layer name (`circular` or `longitudinal`), used in output names.
     pub name: String,
@@ -239,7 +282,7 @@ pub enum TissueError {
 }
 
 /// The layers, pacemakers and clock of the electrical model.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Tissue<M: CellModel> {
     /// Layers.
     pub layers: Vec<Layer<M>>,

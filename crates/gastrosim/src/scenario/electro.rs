@@ -7,6 +7,7 @@ use crate::electro::diffusion::{Conductivity, FibreDirection, SurfaceDiffusion};
 use crate::electro::hh1952::{Hh1952, Hh1952Params};
 use crate::electro::model::Cell;
 use crate::electro::nagumo::{Nagumo, NagumoParams};
+use crate::electro::nonlocal::{NonlocalOperator, NonlocalParams};
 use crate::electro::single_cell::StimulusTrain;
 use crate::electro::smooth_muscle::{SmoothMuscle, SmoothMuscleParams};
 use crate::electro::tissue::{Layer, Pacemaker, Propagation, Tissue};
@@ -77,6 +78,10 @@ pub struct LayerSpec {
     /// Interstitial, across the fibres (mS).
     #[serde(rename = "sigma_o_across_mS")]
     pub sigma_o_across: f64,
+    /// Reduced bidomain with the nonlocal term (eqs 10–11) instead of the local harmonic
+    /// mean; only meaningful when the anisotropy ratios differ.
+    #[serde(default)]
+    pub nonlocal: bool,
 }
 
 impl LayerSpec {
@@ -86,6 +91,7 @@ impl LayerSpec {
             sigma_i_across: s,
             sigma_o_along: s,
             sigma_o_across: s,
+            nonlocal: false,
         }
     }
     /// The monodomain (harmonic) effective conductivity σ_iσ_o/(σ_i+σ_o) per direction:
@@ -144,7 +150,8 @@ impl Default for ElectroSpec {
                 sigma_i_along: 2e-4,
                 sigma_i_across: 2e-5,
                 sigma_o_along: 2e-4,
-                sigma_o_across: 2e-5,
+                sigma_o_across: 5e-5,
+                nonlocal: true,
             },
             smooth_muscle: SmoothMuscleParams::default(),
             hh1952: Hh1952Params::default(),
@@ -332,10 +339,51 @@ impl Scenario {
                     LayerName::Circular => e.circular,
                     LayerName::Longitudinal => e.longitudinal,
                 };
-                let op = SurfaceDiffusion::new(grid, x, spec.effective(name.fibre()));
-                Layer::new(name.as_str(), grid, cell.clone(), Propagation::Local(op))
+                let prop = if spec.nonlocal {
+                    let fibre = name.fibre();
+                    let l0 = SurfaceDiffusion::new(
+                        grid,
+                        x,
+                        Conductivity {
+                            fibre,
+                            along: spec.sigma_o_along,
+                            across: spec.sigma_o_across,
+                        },
+                    );
+                    // Directions 1 = around, 2 = along.
+                    let (i, o) = match fibre {
+                        FibreDirection::Around => (
+                            [spec.sigma_i_along, spec.sigma_i_across],
+                            [spec.sigma_o_along, spec.sigma_o_across],
+                        ),
+                        FibreDirection::Along => (
+                            [spec.sigma_i_across, spec.sigma_i_along],
+                            [spec.sigma_o_across, spec.sigma_o_along],
+                        ),
+                    };
+                    let (h1, h2) = mean_spacings(grid, x);
+                    let p = NonlocalParams {
+                        n1: grid.n1,
+                        n2: grid.n2,
+                        h1,
+                        h2,
+                        sigma_i: i,
+                        sigma_o: o,
+                    };
+                    let nonlocal = NonlocalOperator::new(&p)
+                        .map_err(|m| invalid(&format!("electro.{}", name.as_str()), "", m))?;
+                    Propagation::Bidomain {
+                        l0,
+                        nonlocal: Box::new(nonlocal),
+                        psi: vec![0.0; grid.nodes()],
+                        npsi: vec![0.0; grid.nodes()],
+                    }
+                } else {
+                    Propagation::Local(SurfaceDiffusion::new(grid, x, spec.effective(name.fibre())))
+                };
+                Ok(Layer::new(name.as_str(), grid, cell.clone(), prop))
             })
-            .collect();
+            .collect::<Result<_, ScenarioError>>()?;
         let mut pacemakers = Vec::new();
         for (k, p) in self.pacemakers.iter().enumerate() {
             let centre = p.at.resolve(surf, &format!("pacemaker[{k}]"))?;
@@ -392,6 +440,23 @@ impl Scenario {
             .map(|(k, p)| Ok((p.name.clone(), p.at.resolve(surf, &format!("probe[{k}]"))?)))
             .collect()
     }
+}
+
+/// Mean edge lengths around and along (cm): the frozen spacings of the nonlocal operator.
+fn mean_spacings(grid: crate::grid::Grid, x: &[V3]) -> (f64, f64) {
+    let (mut a, mut b) = (0.0, 0.0);
+    for j in 0..grid.n2 {
+        for i in 0..grid.n1 {
+            a += norm(sub(x[grid.idx(i + 1, j)], x[grid.idx(i, j)]));
+            if j + 1 < grid.n2 {
+                b += norm(sub(x[grid.idx(i, j + 1)], x[grid.idx(i, j)]));
+            }
+        }
+    }
+    (
+        a / grid.nodes() as f64,
+        b / (grid.n1 * (grid.n2 - 1)) as f64,
+    )
 }
 
 impl Location {
