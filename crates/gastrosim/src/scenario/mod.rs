@@ -414,6 +414,11 @@ pub const BUILTINS: &[(&str, &str, &str)] = &[
         "Hodgkin–Huxley 1952 axon as a tube: conduction velocity (published 18.8 m/s)",
         include_str!("../../../../scenarios/cable-hh1952.toml"),
     ),
+    (
+        "waves",
+        "Paper §5.2 electrical waves: two pacemakers (n = 5) on the frozen stomach",
+        include_str!("../../../../scenarios/waves.toml"),
+    ),
 ];
 
 /// The scenario run by `gastrosim run` without arguments.
