@@ -218,3 +218,120 @@ fn a_run_that_goes_non_finite_fails_with_exit_1_and_says_where() {
     assert_eq!(s["status"], "failed");
     assert!(s["reason"].as_str().unwrap().contains("non-finite"));
 }
+
+const WAVES_SMALL: &[&str] = &[
+    "--set",
+    "grid.around=16",
+    "--set",
+    "grid.along=16",
+    "--set",
+    "time.t_end_s=0.03",
+    "--set",
+    "output.every_s=0.01",
+    "--set",
+    "output.maps_at_s=[0.02]",
+];
+
+#[test]
+fn electrical_run_writes_probes_activation_and_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w");
+    let mut args = vec!["run", "--scenario", "waves", "--out", out.to_str().unwrap()];
+    args.extend_from_slice(WAVES_SMALL);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("probes.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.starts_with("t (s),cardia.phi_c (mV),cardia.ca_c (uM),cardia.phi_l (mV)"),
+        "{header}"
+    );
+    assert!(csv.lines().count() > 5);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "complete");
+    let act = &s["electro"]["probes"]["pacemaker"]["activation_s"];
+    assert!(
+        act["circular"].as_f64().unwrap() > 0.0 && act["longitudinal"].as_f64().unwrap() > 0.0,
+        "{act}"
+    );
+    for f in ["phi_c", "phi_l", "ca_c", "ca_l", "act_c", "act_l"] {
+        assert!(s["fields"][f]["max"].is_number(), "summary lacks {f}");
+        assert!(
+            out.join("maps").join(format!("{f}.png")).is_file(),
+            "map {f}"
+        );
+    }
+    assert!(out.join("maps/t_0.020s/phi_c.png").is_file());
+    let vts = String::from_utf8_lossy(&std::fs::read(out.join("fields/frame_0001.vts")).unwrap())
+        .into_owned();
+    for a in ["phi_c", "phi_l", "ca_c", "act_l", "region"] {
+        assert!(vts.contains(&format!("Name=\"{a}\"")), "frame lacks {a}");
+    }
+}
+
+#[test]
+fn bad_electrical_input_gets_one_line_and_exit_code_2() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["--set", "electro.model=\"fitzhugh\""], "fitzhugh"),
+        (&["--set", "pacemaker=[{layer='circular', at_deg_cm=[0.0, 999.0], amplitude_ua_per_cm2=30.0, duration_ms=5.0}]"], "outside the surface"),
+        (&["--set", "pacemaker=[{layer='circular', region='nowhere', amplitude_ua_per_cm2=30.0, duration_ms=5.0}]"], "is not a region"),
+        (&["--set", "pacemaker=[{layer='circular', node=[99, 0], amplitude_ua_per_cm2=30.0, duration_ms=5.0}]"], "outside the 64 × 64 grid"),
+        (&["--set", "time.mode=relax"], "time.mode"),
+        (&["--set", "electro.circular.sigma_i_along_mS=-1"], "electro.circular.sigma_i_along_mS = -1"),
+        (&["--set", "electro.dt_ms=100"], "electro.dt_ms = 100"),
+        (&["--set", "electro.smooth_muscle.g_na=-3"], "g_na"),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (extra, needle) in cases {
+        let mut args = vec![
+            "run",
+            "--scenario",
+            "waves",
+            "--out",
+            dir.path().to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        let line = error_line(&o);
+        assert!(
+            line.contains(needle),
+            "{extra:?}: '{line}' does not mention '{needle}'"
+        );
+    }
+}
+
+#[test]
+fn single_cell_run_writes_csv_and_plot() {
+    let dir = tempfile::tempdir().unwrap();
+    for model in ["smooth-muscle", "hh1952"] {
+        let out = dir.path().join(model);
+        let o = run(&[
+            "cell",
+            "--model",
+            model,
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "t_end_ms=50",
+        ]);
+        assert!(o.status.success(), "{model}: {}", stderr(&o));
+        let csv = std::fs::read_to_string(out.join("cell.csv")).unwrap();
+        assert!(
+            csv.starts_with("t (ms),phi (mV)"),
+            "{}",
+            &csv[..60.min(csv.len())]
+        );
+        assert!(out.join("cell.png").is_file() && out.join("cell.toml").is_file());
+    }
+    let o = run(&[
+        "cell",
+        "--model",
+        "nope",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(error_line(&o).contains("unknown cell model"));
+}

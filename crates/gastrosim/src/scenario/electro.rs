@@ -269,6 +269,18 @@ impl Scenario {
                 finite_gt(&format!("electro.{name}.{k}"), v, 0.0)?;
             }
         }
+        // The reaction step: each model's step is stable for any dt but accurate only below
+        // its hint; far above it the results are meaningless, so refuse.
+        if let Ok(cell) = self.cell() {
+            let hint = cell.dt_max_hint();
+            if e.dt_ms > 20.0 * hint {
+                return Err(invalid(
+                    "electro.dt_ms",
+                    e.dt_ms,
+                    format!("is more than 20 × the accuracy limit {hint} ms of the {} model; use ≤ {} ms", cell.name(), 20.0 * hint),
+                ));
+            }
+        }
         let cell_err = |table: &str, msg: String| invalid(&format!("electro.{table}"), "", msg);
         match e.model {
             CellKind::SmoothMuscle => e
