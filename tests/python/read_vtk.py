@@ -6,7 +6,7 @@ Usage:
         -> {"dims": [nx, ny, nz], "points": [[x, y, z], ...],
             "arrays": {"name": [...], ...}, "time": value or null}
            Scalar/Int arrays are flat lists, vector arrays lists of 3.
-           "time" is the FieldData array TIME (first value) or null.
+           "time" is the FieldData array TimeValue (first value) or null.
     python3 read_vtk.py FILE.pvd
         -> {"frames": [{"time": t, "file": f, "dims": [...], "n_arrays": k}, ...]}
            "file" is the path as written in the .pvd (relative to its
@@ -89,7 +89,7 @@ def read_vts(path):
     time = None
     fd = grid.GetFieldData()
     if fd is not None:
-        t = fd.GetArray("TIME")
+        t = fd.GetArray("TimeValue")
         if t is not None and t.GetNumberOfTuples() > 0:
             time = float(t.GetTuple1(0))
     return {"dims": dims, "points": points, "arrays": arrays, "time": time}

@@ -40,3 +40,42 @@ fn one_and_two_threads_give_identical_results() {
         assert!(a.0.iter().zip(&surf.x).any(|(p, q)| p != q));
     }
 }
+
+#[test]
+fn electrical_tissue_is_identical_with_one_and_two_threads() {
+    let scn =
+        Scenario::builtin("waves", &["grid.around=24".into(), "grid.along=20".into()]).unwrap();
+    let surf = scn.reference_surface().unwrap();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut t = scn.tissue(&surf, &surf.x).unwrap();
+            for _ in 0..300 {
+                t.step().unwrap();
+            }
+            t.layers
+                .iter()
+                .map(|l| {
+                    (
+                        l.phi.clone(),
+                        l.variable(l.model_state_count() - 1),
+                        l.act.clone(),
+                    )
+                })
+                .collect::<Vec<_>>()
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    for ((pa, ca, aa), (pb, cb, ab)) in a.iter().zip(&b) {
+        assert!(
+            pa == pb && ca == cb,
+            "states differ between 1 and 2 threads"
+        );
+        assert!(aa.iter().zip(ab).all(|(x, y)| x.to_bits() == y.to_bits()));
+    }
+    // The pacemakers acted: some node left rest.
+    assert!(a[0].0.iter().any(|&p| p > a[0].0[0] + 1.0) || a[0].2.iter().any(|x| !x.is_nan()));
+}

@@ -53,6 +53,11 @@ fn vtk_frames_read_back_equal_the_state() {
         .path()
         .join(frames.last().unwrap()["file"].as_str().unwrap());
     let v = read_vtk(&last).unwrap();
+    assert_eq!(
+        v["time"].as_f64(),
+        Some(out.summary.t_end),
+        "TimeValue field data"
+    );
     let g = out.surface.grid;
     assert_eq!(v["dims"], serde_json::json!([g.n1 + 1, g.n2, 1]));
     let pts = v["points"].as_array().unwrap();

@@ -147,6 +147,11 @@ impl<M: CellModel> Layer<M> {
         out
     }
 
+    /// Number of state variables of the layer's cell model.
+    pub fn model_state_count(&self) -> usize {
+        self.model.n_state()
+    }
+
     /// Index of the state variable called `name`, if the model has one.
     pub fn variable_index(&self, name: &str) -> Option<usize> {
         self.model.state_names().iter().position(|n| *n == name)

@@ -184,7 +184,7 @@ pub fn write_vts(
 ///   `i = 0`, for the points and for every array. The file therefore has
 ///   `WholeExtent="0 n1 0 n2-1 0 0"` and `(n1 + 1) * n2` points.
 /// * Time: when `time` is `Some(t)`, a `<FieldData>` block with a one-value
-///   `Float64` array named `TIME` holding `t` is added (exact, binary).
+///   `Float64` array named `TimeValue` (the name ParaView reads as the time of a single file) holding `t` is added (exact, binary).
 ///   With `None` there is no `<FieldData>`.
 /// * Validation: if `points` or any array does not have `n1 * n2` entries,
 ///   nothing is written and [`VtkError::Length`] names the array (`"points"`
@@ -274,7 +274,7 @@ pub fn write_vts_at(
     if let Some(off) = time_offset {
         xml.push_str("    <FieldData>\n");
         xml.push_str(&format!(
-            "      <DataArray type=\"Float64\" Name=\"TIME\" NumberOfTuples=\"1\" format=\"appended\" offset=\"{off}\"/>\n"
+            "      <DataArray type=\"Float64\" Name=\"TimeValue\" NumberOfTuples=\"1\" format=\"appended\" offset=\"{off}\"/>\n"
         ));
         xml.push_str("    </FieldData>\n");
     }
@@ -615,11 +615,11 @@ mod tests {
         assert!(header.contains("byte_order=\"LittleEndian\""));
         assert!(header.contains("Name=\"u &amp; &lt;disp&gt;\""), "{header}");
 
-        // TIME, then points, then the arrays; blocks tile the binary exactly.
+        // TimeValue, then points, then the arrays; blocks tile the binary exactly.
         let names: Vec<&str> = parsed.iter().map(|a| a.name.as_str()).collect();
         assert_eq!(
             names,
-            ["TIME", "V", "u &amp; &lt;disp&gt;", "marker", "Points"]
+            ["TimeValue", "V", "u &amp; &lt;disp&gt;", "marker", "Points"]
         );
         let mut ends: Vec<(usize, usize)> = parsed
             .iter()
@@ -635,7 +635,7 @@ mod tests {
         let n_out = (n1 + 1) * n2;
         let get = |name: &str| parsed.iter().find(|a| a.name == name).unwrap();
 
-        let t = get("TIME");
+        let t = get("TimeValue");
         assert_eq!(t.ty, "Float64");
         assert_eq!(f64s(block(bin, t.offset)), vec![0.1 + 0.2]);
 
