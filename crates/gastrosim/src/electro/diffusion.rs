@@ -224,6 +224,63 @@ mod tests {
     }
 
     #[test]
+    fn stretch_enters_as_the_papers_g_over_lambda() {
+        // A cylinder stretched uniformly by (λ_c, λ_l): for φ = φ(Z) of the reference axial
+        // coordinate, the operator on the current surface is σ_f φ''(Z)/λ_l², i.e. the
+        // reference operator with σ/λ per length twice (per reference length and per current
+        // length). Around, a field cos(2θ) gives −4σ_t/(λ_c R)² φ.
+        let (r, len, lc, ll) = (1.0, 4.0, 1.3, 1.2);
+        let g = Grid::new(32, 65);
+        let s = build(
+            &Cylinder {
+                radius: r,
+                length: len,
+            },
+            g,
+            &thirds(),
+            Sides::None,
+        )
+        .unwrap();
+        let x: Vec<V3> =
+            s.x.iter()
+                .map(|p| [lc * p[0], lc * p[1], ll * p[2]])
+                .collect();
+        let sig = Conductivity {
+            fibre: FibreDirection::Along,
+            along: 0.8,
+            across: 0.2,
+        };
+        let reference = SurfaceDiffusion::new(g, &s.x, sig);
+        let deformed = SurfaceDiffusion::new(g, &x, sig);
+        for (kind, scale) in [("axial", 1.0 / (ll * ll)), ("around", 1.0 / (lc * lc))] {
+            let phi: Vec<f64> =
+                s.x.iter()
+                    .map(|p| {
+                        if kind == "axial" {
+                            (2.0 * std::f64::consts::PI * p[2] / len).sin()
+                        } else {
+                            (2.0 * p[1].atan2(p[0])).cos()
+                        }
+                    })
+                    .collect();
+            let (mut a, mut b) = (vec![0.0; g.nodes()], vec![0.0; g.nodes()]);
+            reference.apply(&phi, &mut a);
+            deformed.apply(&phi, &mut b);
+            for j in 1..g.n2 - 1 {
+                for i in 0..g.n1 {
+                    let k = g.idx(i, j);
+                    assert!(
+                        (b[k] - scale * a[k]).abs() < 1e-10 * (1.0 + a[k].abs()),
+                        "{kind} at ({i},{j}): {} vs {}",
+                        b[k],
+                        scale * a[k]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn sphere_laplacian_converges_at_second_order() {
         // φ = x/R on a sphere: Δ_Γ φ = −2φ/R² (an l = 1 harmonic, not axisymmetric).
         let r = 1.5;
