@@ -220,6 +220,12 @@ impl Simulation {
         self.info = self.membrane.forces(&self.x, v, self.t, &mut self.ws);
     }
 
+    /// Re-evaluate the forces at the current state, after the operator's inputs changed
+    /// (e.g. new active tensions).
+    pub fn reevaluate(&mut self) {
+        self.evaluate();
+    }
+
     /// The constrained total nodal forces at the current state (mN).
     pub fn force(&self) -> &[V3] {
         &self.ws.force

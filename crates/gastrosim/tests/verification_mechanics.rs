@@ -204,3 +204,73 @@ fn undamped_dynamics_conserves_energy_at_second_order() {
         d1 / d2
     );
 }
+
+#[test]
+fn uniform_active_contraction_of_a_closed_tube_matches_the_analytic_equilibrium() {
+    // Closed-end tube (sliding ends) at p = 0.1 kPa with a uniform [Ca²⁺] = 0.6 µM in the
+    // circular layer only: at mid-length (T_c^p + T^a)/λ_l = p R λ_c and T_l^p/λ_c = p R λ_c / 2.
+    let active = gastrosim::mechanics::ActiveLaw::default();
+    let ta = active.tension(0.6);
+    let scn = cylinder(&[
+        "boundary.start=slide",
+        "boundary.end=slide",
+        "grid.around=64",
+        "grid.along=123",
+    ]);
+    let (resolved, _surf, mut sim) = gastrosim::run::setup(&scn).unwrap();
+    let n = sim.membrane.grid.nodes();
+    let ramp = sim.membrane.pressure.ramp;
+    // Inflate passively first (an active hoop force on a slack tube collapses it), then
+    // switch the contraction on and relax again.
+    for phase in 0..2 {
+        if phase == 1 {
+            sim.membrane.active = Some(vec![[ta, 0.0]; n]);
+            sim.reevaluate();
+        }
+        loop {
+            sim.step().unwrap();
+            if sim.steps % 10 == 0
+                && sim.t >= ramp
+                && sim.update_residual() < resolved.time.tolerance
+            {
+                break;
+            }
+            assert!(sim.steps < resolved.time.max_steps);
+        }
+    }
+    let g = sim.membrane.grid;
+    let m = ring_means(&sim, g.n2 / 2);
+    let (lc, ll, tc_nominal) = (m[1], m[2], m[5]);
+    let p = sim.info.pressure;
+    let law = scn.law();
+    let exact = newton2(
+        |x| {
+            let (tc, tl) = law.fibre_tensions(x[0], x[1]);
+            [(tc + ta) / x[1] - p * x[0], tl / x[0] - 0.5 * p * x[0]]
+        },
+        [1.1, 1.1],
+    );
+    let passive = newton2(
+        |x| {
+            let (tc, tl) = law.fibre_tensions(x[0], x[1]);
+            [tc / x[1] - p * x[0], tl / x[0] - 0.5 * p * x[0]]
+        },
+        [1.1, 1.1],
+    );
+    println!("T^a(0.6 µM) = {ta:.4} mN/cm; λ_c = {lc:.6} (exact {:.6}, passive {:.6}), λ_l = {ll:.6} (exact {:.6}); nominal T_c = {tc_nominal:.4}", exact[0], passive[0], exact[1]);
+    assert!(
+        exact[0] < passive[0] - 0.01,
+        "the active force must contract the tube"
+    );
+    assert!(
+        (lc - exact[0]).abs() < 5e-4 && (ll - exact[1]).abs() < 5e-4,
+        "λ = ({lc}, {ll}) vs {exact:?}"
+    );
+    // The reported total force includes the active part.
+    let (tcp, _) = law.fibre_tensions(lc, ll);
+    assert!(
+        (tc_nominal - (tcp + ta)).abs() < 0.02 * (tcp + ta),
+        "T_c {tc_nominal} vs {}",
+        tcp + ta
+    );
+}

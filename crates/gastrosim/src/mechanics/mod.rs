@@ -10,9 +10,11 @@
 //! acting on the exact gradient of the discrete enclosed volume `V`. The nominal fibre forces
 //! of eq 1 are `T_α = ∂(ρ0W)/∂λ_α + k λ̇_α (+ T^a_α later)`, per unit reference length.
 
+pub mod active;
 pub mod material;
 pub mod pressure;
 
+pub use active::ActiveLaw;
 pub use material::{Kinematics, Law, LawEval, MembraneLaw, Miftahof, NeoHookean, Wrinkling};
 pub use pressure::{Pressure, PressureLaw};
 
@@ -56,6 +58,9 @@ pub struct Membrane {
     pub end_axis: [V3; 2],
     /// Pressure law.
     pub pressure: Pressure,
+    /// Active fibre forces `[T^a_c, T^a_l]` per node (mN/cm per reference length, eq 7),
+    /// set by the coupling before each evaluation; `None` = passive.
+    pub active: Option<Vec<[f64; 2]>>,
 }
 
 /// Scratch buffers of the force evaluation (allocated once, reused every step).
@@ -125,16 +130,21 @@ pub fn eval_corner(
     c: V3,
     l: V3,
     vel: Option<(V3, V3)>,
+    active: [f64; 2],
 ) -> CornerState {
     let kin = Kinematics::new([dot(c, c), dot(l, l), dot(c, l)], r);
     let mut e = law.eval(&kin, r);
     let [lc, ll] = kin.lambda;
+    // Extra nominal fibre forces T (viscous k λ̇, active T^a) enter S^αα as T/(2 λ_α A_αα).
+    let (mut tc, mut tl) = (active[0], active[1]);
     if let Some((cd, ld)) = vel {
-        // λ̇_c = (c·ċ)/(λ_c A11); viscous tension k λ̇ enters S11 as k λ̇/(2 λ_c A11).
-        let ldot_c = dot(c, cd) * r.inv_a11 / lc;
-        let ldot_l = dot(l, ld) * r.inv_a22 / ll;
-        e.s[0] += 0.5 * k * ldot_c * r.inv_a11 / lc;
-        e.s[1] += 0.5 * k * ldot_l * r.inv_a22 / ll;
+        // λ̇_c = (c·ċ)/(λ_c A11).
+        tc += k * dot(c, cd) * r.inv_a11 / lc;
+        tl += k * dot(l, ld) * r.inv_a22 / ll;
+    }
+    if tc != 0.0 || tl != 0.0 {
+        e.s[0] += 0.5 * tc * r.inv_a11 / lc;
+        e.s[1] += 0.5 * tl * r.inv_a22 / ll;
     }
     CornerState {
         law: e,
@@ -171,6 +181,7 @@ impl Membrane {
             ends,
             end_axis: surf.end_axis,
             pressure,
+            active: None,
         }
     }
 
@@ -313,7 +324,19 @@ impl Membrane {
             for (q, r) in self.refc[i + n1 * j].iter().enumerate() {
                 let (ci, li) = CORNER_EDGES[q];
                 let (c, l) = (e[ci], e[2 + li]);
-                let cs = eval_corner(&self.law, k, r, c, l, ev.map(|ev| (ev[ci], ev[2 + li])));
+                let act = self
+                    .active
+                    .as_ref()
+                    .map_or([0.0; 2], |a| a[nodes[surface::CORNER_NODE[q]]]);
+                let cs = eval_corner(
+                    &self.law,
+                    k,
+                    r,
+                    c,
+                    l,
+                    ev.map(|ev| (ev[ci], ev[2 + li])),
+                    act,
+                );
                 let w = 0.25 * r.sqrt_a;
                 energy += w * cs.law.w;
                 let s = cs.law.s;
@@ -383,6 +406,10 @@ impl Membrane {
                 let ev = v.map(|v| cell_edges(&nodes.map(|m| v[m])));
                 for (q, r) in self.refc[i + g.n1 * j].iter().enumerate() {
                     let (ci, li) = CORNER_EDGES[q];
+                    let act = self
+                        .active
+                        .as_ref()
+                        .map_or([0.0; 2], |a| a[nodes[surface::CORNER_NODE[q]]]);
                     let cs = eval_corner(
                         &self.law,
                         k,
@@ -390,6 +417,7 @@ impl Membrane {
                         e[ci],
                         e[2 + li],
                         ev.map(|ev| (ev[ci], ev[2 + li])),
+                        act,
                     );
                     let t = cs.nominal(r);
                     let a = &mut acc[nodes[surface::CORNER_NODE[q]]];

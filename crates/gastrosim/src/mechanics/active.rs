@@ -1,0 +1,131 @@
+//! Active membrane force from the free calcium of a muscle layer (paper eq 7, corrected).
+//!
+//! `T^a([Ca²⁺]) = 0` for `[Ca²⁺] ≤ ca_min`, `P([Ca²⁺]) − P(ca_min)` on `(ca_min, ca_max]` and
+//! `P(ca_max) − P(ca_min)` above, with `P(c) = c7 + c8 c⁴ + c9 c³ + c10 c² + c11 c` (c in µM).
+//! The printed law (`T^a(λ_c)`, and `max T^a` as a separate constant) is corrected as in NOTES
+//! §1.4: the force depends on the layer's own calcium, and subtracting `P(ca_min)` and taking
+//! the plateau as `P(ca_max) − P(ca_min)` makes it continuous for any coefficients. The
+//! default coefficients (NOTES §4) fit a Hill curve (K = 0.4 µM, n = 2) rising from 0 at
+//! 0.1 µM to 10 mN/cm at 1 µM, monotone in between (checked by `validate`).
+
+use serde::{Deserialize, Serialize};
+
+/// Coefficients of eq 7.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ActiveLaw {
+    /// c7 (mN/cm).
+    pub c7: f64,
+    /// c8 (mN/cm per µM⁴).
+    pub c8: f64,
+    /// c9 (mN/cm per µM³).
+    pub c9: f64,
+    /// c10 (mN/cm per µM²).
+    pub c10: f64,
+    /// c11 (mN/cm per µM).
+    pub c11: f64,
+    /// Threshold below which there is no active force (µM).
+    pub ca_min_um: f64,
+    /// Saturation above which the force is maximal (µM).
+    pub ca_max_um: f64,
+}
+
+impl Default for ActiveLaw {
+    fn default() -> Self {
+        Self {
+            c7: -1.635,
+            c8: 23.75,
+            c9: -51.47,
+            c10: 25.02,
+            c11: 14.34,
+            ca_min_um: 0.1,
+            ca_max_um: 1.0,
+        }
+    }
+}
+
+impl ActiveLaw {
+    #[inline(always)]
+    fn poly(&self, c: f64) -> f64 {
+        self.c7 + c * (self.c11 + c * (self.c10 + c * (self.c9 + c * self.c8)))
+    }
+    /// Active force per unit reference length (mN/cm) at free calcium `ca` (µM).
+    #[inline]
+    pub fn tension(&self, ca: f64) -> f64 {
+        if ca <= self.ca_min_um {
+            0.0
+        } else {
+            self.poly(ca.min(self.ca_max_um)) - self.poly(self.ca_min_um)
+        }
+    }
+    /// The plateau `max T^a` (mN/cm).
+    pub fn max_tension(&self) -> f64 {
+        self.poly(self.ca_max_um) - self.poly(self.ca_min_um)
+    }
+    /// Check finiteness, `0 ≤ ca_min < ca_max` and monotonicity on the ramp; messages are
+    /// "key = value: allowed".
+    pub fn validate(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("c7", self.c7),
+            ("c8", self.c8),
+            ("c9", self.c9),
+            ("c10", self.c10),
+            ("c11", self.c11),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("{k} = {v}: must be finite"));
+            }
+        }
+        if !(self.ca_min_um >= 0.0 && self.ca_max_um > self.ca_min_um && self.ca_max_um.is_finite())
+        {
+            return Err(format!(
+                "ca_max_um = {}: must be finite and > ca_min_um = {} ≥ 0",
+                self.ca_max_um, self.ca_min_um
+            ));
+        }
+        let n = 1000;
+        let mut prev = 0.0;
+        for k in 1..=n {
+            let c = self.ca_min_um + (self.ca_max_um - self.ca_min_um) * k as f64 / n as f64;
+            let t = self.tension(c);
+            if t < prev - 1e-12 {
+                return Err(format!("c7..c11: the active force must not decrease with calcium (it does at {c:.3} µM)"));
+            }
+            prev = t;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn default_law_is_continuous_monotone_and_saturates_at_ten() {
+        let a = ActiveLaw::default();
+        a.validate().unwrap();
+        assert_eq!(a.tension(0.05), 0.0);
+        assert_eq!(a.tension(0.1), 0.0);
+        assert!(
+            a.tension(0.1 + 1e-9).abs() < 1e-7,
+            "continuous at the threshold"
+        );
+        assert!((a.tension(1.0) - a.max_tension()).abs() < 1e-15);
+        assert_eq!(a.tension(3.0), a.max_tension());
+        assert!(
+            (a.max_tension() - 10.0).abs() < 0.01,
+            "plateau {}",
+            a.max_tension()
+        );
+        let bad = ActiveLaw { c9: 50.0, ..a };
+        assert!(bad.validate().is_err() || bad.tension(0.5) >= 0.0);
+        let dec = ActiveLaw {
+            c11: -30.0,
+            c10: 0.0,
+            c9: 0.0,
+            c8: 0.0,
+            ..a
+        };
+        assert!(dec.validate().unwrap_err().contains("must not decrease"));
+    }
+}
