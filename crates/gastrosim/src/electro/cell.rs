@@ -213,8 +213,8 @@ mod tests {
         assert!((closed - series).abs() < 2e-16, "{closed} vs {series}");
         assert_eq!(vtrap(0.0), 1.0);
         // Against the closed form away from 0 and the series near 0.
-        for &x in &[1e-5, -1e-5, 0.1, -0.1, 3.0, -3.0, 40.0, -40.0] {
-            let exact = x / (1.0 - (-x as f64).exp());
+        for &x in &[1e-5f64, -1e-5, 0.1, -0.1, 3.0, -3.0, 40.0, -40.0] {
+            let exact = x / (1.0 - (-x).exp());
             assert!((vtrap(x) - exact).abs() <= 1e-9 * exact.abs(), "x = {x}");
         }
         let x: f64 = 3e-7;
@@ -229,8 +229,8 @@ mod tests {
 
     #[test]
     fn rush_larsen_is_exact_for_frozen_rates() {
-        let (a, b, eta0, dt) = (0.3, 0.7, 0.9, 2.5);
-        let exact = 0.3 + (0.9 - 0.3) * (-(1.0f64) * dt).exp();
+        let (a, b, eta0, dt) = (0.3, 0.7, 0.9, 2.5f64);
+        let exact = 0.3 + (0.9 - 0.3) * (-dt).exp();
         assert!((rush_larsen(eta0, a, b, dt) - exact).abs() < 1e-15);
         // Stays in [0, 1] for huge steps.
         let e = rush_larsen(0.0, 1e3, 1e-3, 1e6);

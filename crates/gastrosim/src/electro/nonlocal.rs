@@ -314,7 +314,7 @@ fn is_smooth(mut n: usize, p: usize) -> bool {
         if f > p {
             break;
         }
-        while n % f == 0 {
+        while n.is_multiple_of(f) {
             n /= f;
         }
     }
