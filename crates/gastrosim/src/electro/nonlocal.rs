@@ -49,7 +49,7 @@
 //! computed independently of the FFT path.
 //!
 //! # Usage
-//! ```ignore
+//! ```text
 //! let mut op = NonlocalOperator::new(&NonlocalParams { n1, n2, h1, h2, sigma_i, sigma_o })?;
 //! // ψ = L_0 φ from the caller's own stencil (variable σ_0/λ allowed), then:
 //! op.apply_total(&psi, &mut i_m); // I_m = c·ψ + N ψ
