@@ -22,6 +22,20 @@
 //!   fixed array ([`CellModel::eval_currents`]); [`CellModel::currents`] is an allocating
 //!   convenience for drivers that print a few values.
 //!
+//! # Why the gates are stepped before φ
+//!
+//! Both models split a step into two sub-flows that are each solved exactly: `A`, the
+//! gates (and other slow variables) with φ frozen (Rush–Larsen), and `B`, φ with the gates
+//! frozen (exponential update, [`phi_exponential`]). Taking `A` first, n steps give
+//! `(B A)^n = A(−dt/2) · [A(dt/2) B(dt) A(dt/2)]^n · A(dt/2)`: the Lie splitting is conjugate
+//! to the second-order Strang splitting by a half step of `A`, and `A` does not change φ.
+//! Hence the recorded φ is the Strang φ — second order — and only the recorded gates are
+//! off by half a gate step (first order). The other order (φ first) is conjugate by half
+//! a step of the fast φ flow and is only first order: for HH-1952 at 6.3 °C and
+//! dt = 0.01 ms it gives a max |φ error| of 9.6 mV over an action potential, against
+//! 0.08 mV for gates-first (same cost). In a tissue stepper that adds a diffusion
+//! sub-step the overall order is that of the outer splitting.
+//!
 //! # Sign convention
 //!
 //! Modern convention: φ is the absolute transmembrane potential (inside minus outside),
@@ -64,10 +78,11 @@ pub trait CellModel: Sync + Send + Clone {
     /// Advance the cell by `dt` (ms) with the applied current density `i_stim` (µA/cm²)
     /// held constant over the step.
     ///
-    /// Contract: pure, allocation-free, first-order accurate in `dt`, and stable (no
-    /// blow-up, gates stay in [0, 1]) for every `dt > 0`; accuracy, not stability, limits
-    /// `dt` (see [`CellModel::dt_max_hint`]). All rates are frozen at the step's start
-    /// state. Each model documents its scheme (Rush–Larsen for gates).
+    /// Contract: pure, allocation-free, at least first-order accurate in `dt` (φ is second
+    /// order for the models here), and stable (no blow-up, gates stay in [0, 1]) for every
+    /// `dt > 0`; accuracy, not stability, limits `dt` (see [`CellModel::dt_max_hint`]).
+    /// Each model documents its scheme (Rush–Larsen for gates, rates frozen at the step's
+    /// start φ, then φ with the updated gates).
     fn step(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64);
 
     /// The total ionic current density I_ion (µA/cm², outward positive) at state `y`.
@@ -143,8 +158,8 @@ pub fn relax_exact(eta: f64, eta_inf: f64, tau: f64, dt: f64) -> f64 {
 /// With the gates frozen at the step's start, the ionic current is linear in φ,
 /// `I_ion = Σ g_k (φ − E_k) = g (φ − φ∞)` with `g = Σ g_k` and
 /// `φ∞ = (Σ g_k E_k + i_stim)/g`, so `C_m dφ/dt = −g(φ − φ∞)` has the exact solution
-/// `φ∞ + (φ − φ∞) e^{−g dt / C_m}`. This is first-order accurate like forward Euler (it
-/// differs from it by O(dt²) per step) but unconditionally stable: forward Euler needs
+/// `φ∞ + (φ − φ∞) e^{−g dt / C_m}`. It agrees with forward Euler to O(dt²) per step but is
+/// exact for the frozen-gate sub-flow and unconditionally stable: forward Euler needs
 /// `dt < 2 C_m / g`, i.e. dt < 0.017 ms at the HH-1952 spike peak.
 ///
 /// `g_e` is `Σ g_k E_k` (µA/cm²), `g` is `Σ g_k` (mS/cm², > 0).

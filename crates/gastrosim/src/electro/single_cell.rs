@@ -1,5 +1,5 @@
 //! Single-cell driver: a pulse-train stimulus, the production stepper run on one cell
-//! ([`simulate`]), a high-accuracy reference of the same ODEs ([`reference`], adaptive
+//! ([`simulate`]), a high-accuracy reference of the same ODEs ([`reference()`], adaptive
 //! Dormand–Prince 5(4)) and the recorded [`Trace`] with a CSV writer.
 //!
 //! The reference integrator is public (not only test code) so that a `verify` command can
@@ -327,7 +327,6 @@ fn dopri5_segment<M: CellModel>(
     atol: f64,
     stats: &mut ReferenceStats,
 ) {
-    const C: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
     const A: [[f64; 6]; 7] = [
         [0.0; 6],
         [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -368,7 +367,8 @@ fn dopri5_segment<M: CellModel>(
         22.0 / 525.0,
         -1.0 / 40.0,
     ];
-    let _ = C; // autonomous between edges: the stage times are not needed
+    // The right-hand side is autonomous between pulse edges, so the stage times
+    // (c = 0, 1/5, 3/10, 4/5, 8/9, 1, 1) are not needed.
     let mut t = a;
     let mut k = [[0.0; MAX_STATE]; 7];
     model.rhs(y, i_stim, &mut k[0]);
@@ -423,23 +423,26 @@ fn dopri5_segment<M: CellModel>(
     }
 }
 
-/// Summary of a trace's response: resting φ (first sample), peak φ, the peak
-/// depolarisation above rest, and the peak of a named column.
-pub fn peak(trace: &Trace, name: &str) -> (f64, f64) {
-    let col = trace.column(name).expect("no such column");
+/// The time (ms) and value of the maximum of column `name`, or `None` if there is no such
+/// column or the trace is empty.
+pub fn peak(trace: &Trace, name: &str) -> Option<(f64, f64)> {
+    let col = trace.column(name)?;
+    if col.is_empty() {
+        return None;
+    }
     let mut best = (trace.t[0], col[0]);
     for (i, &v) in col.iter().enumerate() {
         if v > best.1 {
             best = (trace.t[i], v);
         }
     }
-    best
+    Some(best)
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::hh1952::Hh1952;
     use super::*;
-    use crate::electro::hh1952::Hh1952;
 
     #[test]
     fn stimulus_train_current_and_mean() {
@@ -494,6 +497,13 @@ mod tests {
             .collect();
         assert_eq!(second.len(), 9);
         assert!((second[0] - 0.1).abs() < 1e-12);
+        // peak(): the HH spike (18.5 °C) peaks above +30 mV within a few ms of the pulse.
+        let tr = simulate(&m, &StimulusTrain::single(20.0, 1.0, 1.0), 0.005, 10.0, 1);
+        let (tp, vp) = peak(&tr, "phi").unwrap();
+        assert!(vp > 30.0 && tp > 1.0 && tp < 4.0, "({tp}, {vp})");
+        assert!(peak(&tr, "nope").is_none());
+        // every state and current column has one value per sample
+        assert!(tr.columns.iter().all(|c| c.len() == tr.t.len()));
     }
 
     /// A passive membrane with an exact solution, to test the drivers' plumbing:
@@ -524,7 +534,7 @@ mod tests {
             dy[0] = -G * (y[0] - E) + i;
         }
         fn step(&self, y: &mut [f64; MAX_STATE], dt: f64, i: f64) {
-            y[0] = crate::electro::cell::phi_exponential(y[0], G, G * E, i, 1.0, dt);
+            y[0] = super::super::cell::phi_exponential(y[0], G, G * E, i, 1.0, dt);
         }
         fn i_ion(&self, y: &[f64; MAX_STATE]) -> f64 {
             G * (y[0] - E)

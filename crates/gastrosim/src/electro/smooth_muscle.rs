@@ -25,28 +25,44 @@
 //!
 //! **Units of eq 8** (NOTES §1.7): the paper's calcium equation reads in 1/s — influx
 //! coefficient 0.2 µM/(s·mV), loss rate 0.3 s⁻¹ (= Plant's ρ = 0.0003 ms⁻¹). Internally
-//! time is ms, so the defaults are `k_ca_in = 0.2e-3 µM/(ms·mV)` and
+//! time is ms, so the printed values are `k_ca_in = 0.2e-3 µM/(ms·mV)` and
 //! `k_ca_out = 0.3e-3 ms⁻¹`; τ_z is stored in ms. Calcium does not feed back on φ in the
 //! paper's model (no Ca current in eq 12): it is driven by φ through z and read by the
 //! active force (eq 7).
 //!
-//! **Calibration**: see `docs/cell-calibration.md` and [`SmoothMuscleParams::default`].
+//! # Calibration (details and numbers: `docs/cell-calibration.md`)
+//!
+//! The defaults make an excitable, monostable cell: rest −84.0 mV with [Ca²⁺] = 0.076 µM
+//! (below the 0.1 µM force threshold), a sharp threshold of 18.9 µA/cm² for 5 ms pulses,
+//! spikes of 65–70 mV above rest for 1.03–1.6 × threshold (68.0 mV for the calibrated
+//! impulse [`calibrated_impulse`]), and [Ca²⁺] ≈ 0.99 µM, 0.4 s after the last of the five
+//! impulses of [`calibrated_train`]; Ca stays above 0.1 µM for ≈ 13 s.
+//! Printed values kept: all rate coefficients of eq 13, eq 9 (s_z, φ_z), eq 8's loss rate.
+//! Changed, with the reasons in the doc: the influx coefficient (0.060 instead of
+//! 0.2 µM/(s·mV)) and ζ (0.5 µM⁻¹); with the printed 0.2 no ζ, φ_Ca, τ_z meets both calcium
+//! targets unless the rest is below ≈ −89 mV.
 //!
 //! # Step scheme ([`CellModel::step`])
 //!
-//! All rates frozen at the step's start state (φ_n, z_n, Ca_n):
-//! - m, h, n: Rush–Larsen (exact exponential update);
-//! - z: exact relaxation toward z∞(φ_n) with τ_z;
-//! - φ: exact solution with the conductances frozen ([`super::cell::phi_exponential`]);
-//!   unconditionally stable, first order;
-//! - Ca: one linearly implicit (Rosenbrock–Euler) step,
-//!   `Ca_{n+1} = Ca_n + dt f / (1 + dt J)`, `J = k_out + k_in z ζ (φ_Ca − φ)⁺/(1 + ζ Ca)² ≥ −∂f/∂Ca`.
-//!   First order, unconditionally stable and positivity preserving; the Ca equation is
-//!   stiff only through ζ (for ζ = 100 µM⁻¹ forward Euler would need dt < 0.5 ms).
+//! A Lie splitting of two sub-flows, in this order:
+//! 1. φ frozen at φ_n: m, h, n by Rush–Larsen (exact), z by its exact relaxation toward
+//!    z∞(φ_n), and Ca by one linearly implicit (Rosenbrock–Euler) step
+//!    `Ca_{n+1} = Ca_n + dt f / (1 + dt J)`,
+//!    `J = k_out + k_in z ζ (φ_Ca − φ)⁺/(1 + ζ Ca)² ≥ −∂f/∂Ca` (z, Ca at the step's start):
+//!    first order, unconditionally stable and positivity preserving — the Ca equation is
+//!    stiff only through ζ (for ζ = 100 µM⁻¹ forward Euler would need dt < 0.5 ms);
+//! 2. gates frozen at their new values: φ by the exact solution of the then linear
+//!    membrane equation ([`super::cell::phi_exponential`]).
+//!
+//! Unconditionally stable. Since sub-flow 1 leaves φ unchanged and sub-flow 2 is exact,
+//! the splitting is conjugate to a Strang splitting and φ is second-order accurate
+//! (measured order 2.0, see the tests and [`super::cell`]); gates, z and Ca are first
+//! order. Ca does not feed back on φ, so its first-order update does not spoil φ.
 
 use super::cell::{
     find_rest, phi_exponential, relax_exact, rush_larsen, vtrap, CellModel, MAX_CURRENTS, MAX_STATE,
 };
+use super::single_cell::StimulusTrain;
 
 /// Parameters of the smooth-muscle cell (scenario key names = field names). Units are the
 /// internal ones (ms, mV, mS/cm², µF/cm², µM).
@@ -97,31 +113,53 @@ pub struct SmoothMuscleParams {
 }
 
 impl Default for SmoothMuscleParams {
-    /// The calibrated default set (see `docs/cell-calibration.md` for how each value was
-    /// chosen and what it gives).
+    /// The calibrated default set. How each value was chosen, and what it gives, is in
+    /// `docs/cell-calibration.md`; in short: the rate offsets and conductances make an
+    /// excitable, monostable cell whose spike rises 65–70 mV above a −84 mV rest, and the
+    /// calcium constants keep the resting [Ca²⁺] at 0.076 µM while five spikes at 5 Hz
+    /// raise it to ≈ 1.0 µM. Values printed in the paper are kept where they exist
+    /// (rate coefficients, eq 9's s_z and φ_z, eq 8's loss rate).
     fn default() -> Self {
         Self {
-            c_m: 1.0,
-            g_na: 15.0,
-            g_k: 6.0,
-            g_cl: 0.5,
-            phi_na: 60.0,
-            phi_k: -75.0,
-            phi_cl: -60.0,
-            phi_alpha_m: -40.0,
-            phi_beta_m: -65.0,
-            phi_alpha_h: -65.0,
-            phi_beta_h: -35.0,
-            phi_alpha_n: -55.0,
-            phi_beta_n: -65.0,
-            phi_z: -42.0,
-            s_z: 0.15,
-            tau_z: 1000.0,
-            phi_ca: 140.0,
-            zeta: 100.0,
-            k_ca_in: 0.2e-3,
-            k_ca_out: 0.3e-3,
+            c_m: 1.0,           // µF/cm², NOTES §4
+            g_na: 31.0,         // mS/cm², calibrated: spike 65–70 mV above rest
+            g_k: 23.0,          // mS/cm², calibrated with g_na (repolarisation, monostability)
+            g_cl: 0.32,         // mS/cm², calibrated: membrane time constant ≈ 3 ms at rest
+            phi_na: 60.0,       // mV, NOTES §4
+            phi_k: -90.0,       // mV, Nernst at 37 °C for [K]o 4.5 mM, [K]i 140 mM
+            phi_cl: -84.0,      // mV, calibrated: sets the rest at −84.0 mV (Ca constraint)
+            phi_alpha_m: -40.0, // mV, NOTES §4 (HH value)
+            phi_beta_m: -65.0,  // mV, NOTES §4 (HH value)
+            phi_alpha_h: -73.0, // mV, calibrated
+            phi_beta_h: -31.0,  // mV, calibrated
+            phi_alpha_n: -66.0, // mV, calibrated
+            phi_beta_n: -76.0,  // mV, calibrated
+            phi_z: -42.0,       // mV, printed in eq 9
+            s_z: 0.15,          // 1/mV, printed in eq 9
+            tau_z: 200.0, // ms, calibrated (NOTES range 0.2–5 s; shortest → sharpest train response)
+            phi_ca: 130.0, // mV, Nernst at 37 °C for 2 mM / 0.1 µM (NOTES 100–140)
+            zeta: 0.5,    // 1/µM, calibrated (half-inhibition at 2 µM)
+            k_ca_in: 6.0e-5, // µM/(ms·mV) = 0.060 µM/(s·mV), calibrated (paper 0.2, see docs)
+            k_ca_out: 3.0e-4, // 1/ms = 0.3 s⁻¹, printed in eq 8
         }
+    }
+}
+
+/// The calibrated pacemaker impulse: 22 µA/cm² for 5 ms (≈ 1.18 × the 5 ms threshold)
+/// at t = 10 ms.
+pub fn calibrated_impulse() -> StimulusTrain {
+    StimulusTrain::single(22.0, 5.0, 10.0)
+}
+
+/// The calibrated pacemaker train of the paper's §5.2: n = 5 calibrated impulses at
+/// 5 Hz (period 200 ms) from t = 10 ms, i.e. five spikes within 0.8 s.
+pub fn calibrated_train() -> StimulusTrain {
+    StimulusTrain {
+        amplitude: 22.0,
+        duration: 5.0,
+        count: 5,
+        period: 200.0,
+        start: 10.0,
     }
 }
 
@@ -345,24 +383,25 @@ impl CellModel for SmoothMuscle {
         let phi = y[idx::PHI];
         let z = y[idx::Z];
         let ca = y[idx::CA];
+
+        // 1. The φ-frozen sub-flow: gates, z and Ca with φ = φ_n.
         let r = self.rates(phi);
-        let (g_na, g_k) = self.conductances(y);
-        let g = g_na + g_k + p.g_cl;
-        let g_e = g_na * p.phi_na + g_k * p.phi_k + p.g_cl * p.phi_cl;
-
-        // Calcium: linearly implicit Euler with J ≥ −∂f/∂Ca (see module docs).
-        let drive = p.phi_ca - phi;
-        let inv = 1.0 / (1.0 + p.zeta * ca);
-        let influx = p.k_ca_in * z * drive * inv;
-        let f = influx - p.k_ca_out * ca;
-        let jac = p.k_ca_out + p.k_ca_in * z * drive.max(0.0) * p.zeta * inv * inv;
-        y[idx::CA] = (ca + dt * f / (1.0 + dt * jac)).max(0.0);
-
-        y[idx::PHI] = phi_exponential(phi, g, g_e, i_stim, p.c_m, dt);
         y[idx::M] = rush_larsen(y[idx::M], r.alpha_m, r.beta_m, dt);
         y[idx::H] = rush_larsen(y[idx::H], r.alpha_h, r.beta_h, dt);
         y[idx::N] = rush_larsen(y[idx::N], r.alpha_n, r.beta_n, dt);
         y[idx::Z] = relax_exact(z, self.z_inf(phi), p.tau_z, dt);
+        // Calcium: linearly implicit Euler with J ≥ −∂f/∂Ca (see module docs).
+        let drive = p.phi_ca - phi;
+        let inv = 1.0 / (1.0 + p.zeta * ca);
+        let f = p.k_ca_in * z * drive * inv - p.k_ca_out * ca;
+        let jac = p.k_ca_out + p.k_ca_in * z * drive.max(0.0) * p.zeta * inv * inv;
+        y[idx::CA] = (ca + dt * f / (1.0 + dt * jac)).max(0.0);
+
+        // 2. The gates-frozen sub-flow: φ, exactly, with the updated conductances.
+        let (g_na, g_k) = self.conductances(y);
+        let g = g_na + g_k + p.g_cl;
+        let g_e = g_na * p.phi_na + g_k * p.phi_k + p.g_cl * p.phi_cl;
+        y[idx::PHI] = phi_exponential(phi, g, g_e, i_stim, p.c_m, dt);
     }
 
     #[inline]
@@ -377,8 +416,11 @@ impl CellModel for SmoothMuscle {
         self.p.c_m
     }
 
+    /// 0.25 ms: over the calibrated spike the max |φ error| is 0.03 mV and the max |Ca
+    /// error| 3e-4 µM (errors 0.43 mV / 1.2e-3 µM at 1 ms, 0.09 mV at 0.5 ms). The spike
+    /// is slow (upstroke ≈ 10 ms), so the cell itself allows far larger steps than HH.
     fn dt_max_hint(&self) -> f64 {
-        0.05
+        0.25
     }
 
     fn current_names(&self) -> &'static [&'static str] {
@@ -398,5 +440,465 @@ impl CellModel for SmoothMuscle {
         out[2] = p.g_cl * (phi - p.phi_cl);
         out[3] = out[0] + out[1] + out[2];
         out[4] = self.ca_influx(phi, y[idx::Z], y[idx::CA]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::single_cell::{reference, simulate, simulate_from, StimulusTrain, Trace};
+    use super::*;
+
+    fn model() -> SmoothMuscle {
+        SmoothMuscle::default()
+    }
+
+    fn depol(tr: &Trace) -> f64 {
+        let phi = tr.column("phi").unwrap();
+        phi.iter().cloned().fold(f64::MIN, f64::max) - phi[0]
+    }
+
+    /// Peak depolarisation above rest for one 5 ms pulse (production stepper, dt 0.01 ms).
+    fn depol_5ms(m: &SmoothMuscle, amp: f64) -> f64 {
+        depol(&simulate(
+            m,
+            &StimulusTrain::single(amp, 5.0, 10.0),
+            0.01,
+            120.0,
+            1,
+        ))
+    }
+
+    /// Threshold amplitude of a 5 ms pulse (criterion: depolarisation > 55 mV).
+    fn threshold_5ms(m: &SmoothMuscle) -> f64 {
+        let (mut lo, mut hi) = (5.0, 40.0);
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            if depol_5ms(m, mid) > 55.0 {
+                hi = mid
+            } else {
+                lo = mid
+            }
+        }
+        hi
+    }
+
+    #[test]
+    fn rates_are_finite_positive_and_continuous_at_the_singular_points() {
+        let m = model();
+        let p = *m.params();
+        for i in -3000..=2000 {
+            let phi = i as f64 * 0.05;
+            let r = m.rates(phi);
+            for v in [
+                r.alpha_m, r.beta_m, r.alpha_h, r.beta_h, r.alpha_n, r.beta_n,
+            ] {
+                assert!(v.is_finite() && v > 0.0, "φ = {phi}: {r:?}");
+            }
+            let z = m.z_inf(phi);
+            assert!(
+                z > 0.0 && z < 1.0 || (phi > 50.0 && z == 1.0),
+                "z∞({phi}) = {z}"
+            );
+        }
+        let d = 1e-9;
+        let am = |x: f64| m.rates(x).alpha_m;
+        let an = |x: f64| m.rates(x).alpha_n;
+        let (x, y) = (p.phi_alpha_m, p.phi_alpha_n);
+        assert!(
+            (am(x) - 0.05).abs() < 1e-16,
+            "α_m at its singular point: {}",
+            am(x)
+        );
+        assert!(
+            (an(y) - 0.06).abs() < 1e-16,
+            "α_n at its singular point: {}",
+            an(y)
+        );
+        // slope at the singular point is 0.05·0.1/2 (α_m), 0.06·0.1/2 (α_n)
+        assert!((am(x + d) - am(x - d) - 2.0 * d * 0.0025).abs() < 1e-16);
+        assert!((an(y + d) - an(y - d) - 2.0 * d * 0.003).abs() < 1e-16);
+        // closed form away from the singular point
+        let phi = -20.0;
+        let closed = 0.005 * (phi - x) / (1.0 - (-0.1 * (phi - x)).exp());
+        assert!((am(phi) - closed).abs() < 1e-15);
+    }
+
+    #[test]
+    fn calcium_steady_state_solves_eq_8() {
+        let m = model();
+        for (phi, z) in [(-84.0, 0.0018), (-20.0, 0.5), (0.0, 1.0)] {
+            let ca = m.ca_steady(phi, z);
+            let f = m.ca_influx(phi, z, ca) - m.params().k_ca_out * ca;
+            assert!(f.abs() < 1e-15, "residual {f} at φ = {phi}");
+        }
+        let lin = SmoothMuscle::new(SmoothMuscleParams {
+            zeta: 0.0,
+            ..Default::default()
+        })
+        .unwrap();
+        let p = lin.params();
+        let ca = lin.ca_steady(-50.0, 0.3);
+        assert!((ca - p.k_ca_in * 0.3 * (p.phi_ca + 50.0) / p.k_ca_out).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rest_is_a_stable_fixed_point_and_the_only_equilibrium() {
+        let m = model();
+        let y = m.resting_state();
+        assert!((y[idx::PHI] + 84.0).abs() < 0.05, "rest {}", y[0]);
+        let mut dy = [0.0; MAX_STATE];
+        m.rhs(&y, 0.0, &mut dy);
+        assert!(dy.iter().all(|v| v.abs() < 1e-12), "rhs at rest {dy:?}");
+        // Monostable: the steady-state current has a single zero in [−120, 60] mV, and it
+        // is outward (positive) everywhere above rest, so no depolarised state exists.
+        let mut zeros = 0;
+        let mut prev = m.i_ion(&m.steady_state_at(-120.0));
+        for i in 1..=1800 {
+            let phi = -120.0 + i as f64 * 0.1;
+            let cur = m.i_ion(&m.steady_state_at(phi));
+            if cur.signum() != prev.signum() {
+                zeros += 1;
+            }
+            if phi > y[0] + 0.5 {
+                assert!(cur > 0.0, "I_ss({phi}) = {cur}: not outward");
+            }
+            if phi > y[0] + 5.0 {
+                assert!(cur > 1.0, "I_ss({phi}) = {cur}: not clearly outward");
+            }
+            prev = cur;
+        }
+        assert_eq!(zeros, 1);
+        // A subthreshold perturbation of every variable decays.
+        let mut z = y;
+        z[idx::PHI] += 5.0;
+        z[idx::H] -= 0.05;
+        z[idx::Z] += 0.01;
+        z[idx::CA] += 0.05;
+        let tr = simulate_from(&m, z, &StimulusTrain::default(), 0.05, 40_000.0, 800_000);
+        let end: Vec<f64> = tr
+            .columns
+            .iter()
+            .take(6)
+            .map(|c| *c.last().unwrap())
+            .collect();
+        for k in 0..6 {
+            assert!(
+                (end[k] - y[k]).abs() < 1e-5 * (1.0 + y[k].abs()),
+                "state {k}: {} vs {}",
+                end[k],
+                y[k]
+            );
+        }
+        // ... and the perturbed φ stays subthreshold.
+        let phi_max = simulate_from(&m, z, &StimulusTrain::default(), 0.05, 100.0, 1)
+            .column("phi")
+            .unwrap()
+            .iter()
+            .cloned()
+            .fold(f64::MIN, f64::max);
+        assert!(phi_max < y[0] + 5.01);
+    }
+
+    /// The calibration claims, on the high-accuracy reference solution of the ODEs.
+    #[test]
+    fn calibration_rest_impulse_and_train() {
+        let m = model();
+        let rest = m.resting_state();
+        assert!(
+            rest[idx::CA] < 0.1,
+            "resting Ca {} must be below the 0.1 µM force threshold",
+            rest[idx::CA]
+        );
+        assert!(
+            (rest[idx::CA] - 0.076).abs() < 0.004,
+            "resting Ca {}",
+            rest[idx::CA]
+        );
+
+        let (tr, _) = reference(&m, &calibrated_impulse(), 150.0, 0.01, 1e-10, 1e-12);
+        let d = depol(&tr);
+        assert!((65.0..=70.0).contains(&d), "impulse depolarisation {d}");
+        let phi = tr.column("phi").unwrap();
+        assert!(
+            (phi.last().unwrap() - rest[0]).abs() < 0.05,
+            "back at rest after the spike"
+        );
+
+        let train = calibrated_train();
+        let (tr, _) = reference(&m, &train, 3000.0, 0.1, 1e-10, 1e-12);
+        let ca = tr.column("ca").unwrap();
+        let (i_pk, ca_pk) = ca
+            .iter()
+            .enumerate()
+            .fold((0, 0.0), |b, (i, &c)| if c > b.1 { (i, c) } else { b });
+        assert!(
+            (0.9..=1.1).contains(&ca_pk),
+            "Ca peak after the n = 5 train: {ca_pk}"
+        );
+        let t_pk = tr.t[i_pk];
+        assert!(
+            t_pk > 810.0 && t_pk < 1500.0,
+            "Ca peaks after the last impulse: t = {t_pk}"
+        );
+        // each of the five impulses fires a full spike
+        let phi = tr.column("phi").unwrap();
+        for k in 0..5 {
+            let t0 = train.start + k as f64 * train.period;
+            let pk =
+                tr.t.iter()
+                    .zip(phi)
+                    .filter(|(t, _)| **t >= t0 && **t < t0 + train.period)
+                    .map(|(_, p)| *p)
+                    .fold(f64::MIN, f64::max);
+            assert!(
+                pk - rest[0] > 60.0,
+                "impulse {k}: depolarisation {}",
+                pk - rest[0]
+            );
+        }
+        // the production stepper at dt = 0.02 ms reproduces the peak within 1 %
+        let tr2 = simulate(&m, &train, 0.02, 3000.0, 5);
+        let ca2 = tr2
+            .column("ca")
+            .unwrap()
+            .iter()
+            .cloned()
+            .fold(0.0, f64::max);
+        assert!(
+            (ca2 / ca_pk - 1.0).abs() < 0.01,
+            "stepper {ca2} vs reference {ca_pk}"
+        );
+        // calcium relaxes back below the force threshold (loss rate 0.3 s⁻¹: ≈ 13 s)
+        let tr3 = simulate(&m, &train, 0.05, 20_000.0, 100);
+        let ca3 = tr3.column("ca").unwrap();
+        assert!(
+            *ca3.last().unwrap() < 0.1,
+            "Ca after 20 s: {}",
+            ca3.last().unwrap()
+        );
+        let t_above = tr3
+            .t
+            .iter()
+            .zip(ca3)
+            .filter(|(_, c)| **c >= 0.1)
+            .map(|(t, _)| *t)
+            .fold(0.0, f64::max);
+        assert!(
+            t_above > 8_000.0,
+            "active force lasts seconds (paper §5.2): Ca ≥ 0.1 until {t_above} ms"
+        );
+    }
+
+    #[test]
+    fn threshold_and_graded_table() {
+        let m = model();
+        let th = threshold_5ms(&m);
+        assert!((17.5..20.0).contains(&th), "5 ms threshold {th}");
+        // Sharp threshold: 3 % below fails, 3 % above fires a full spike.
+        let below = depol_5ms(&m, 0.97 * th);
+        let above = depol_5ms(&m, 1.03 * th);
+        assert!(below < 50.0 && above > 65.0, "{below} / {above}");
+        // Suprathreshold pulses up to 1.6 × threshold give 65–70 mV.
+        for f in [1.03, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6] {
+            let d = depol_5ms(&m, f * th);
+            assert!((65.0..=70.0).contains(&d), "{f} × threshold: {d}");
+        }
+        // Subthreshold responses are graded and well below the spike.
+        assert!(depol_5ms(&m, 10.0) < 30.0);
+    }
+
+    /// Max |φ error| of the production stepper against the DP5(4) reference over the
+    /// calibrated action potential, compared every `sample` ms (a multiple of every dt).
+    fn sm_errors(dts: &[f64], sample: f64) -> Vec<f64> {
+        let m = model();
+        let stim = calibrated_impulse();
+        let t_end = 80.0;
+        let (reft, _) = reference(&m, &stim, t_end, sample, 1e-11, 1e-12);
+        let rphi = reft.column("phi").unwrap();
+        dts.iter()
+            .map(|&dt| {
+                let every = (sample / dt).round() as usize;
+                let tr = simulate(&m, &stim, dt, t_end, every);
+                let phi = tr.column("phi").unwrap();
+                assert_eq!(phi.len(), rphi.len());
+                phi.iter()
+                    .zip(rphi)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rush_larsen_converges_over_the_calibrated_spike() {
+        let dts = [0.04, 0.02, 0.01, 0.005];
+        let e = sm_errors(&dts, 0.04);
+        let orders: Vec<f64> = e.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        eprintln!(
+            "smooth muscle: dt {dts:?} → max|φ err| {:?} mV, orders {orders:.3?}",
+            e.iter().map(|v| format!("{v:.3e}")).collect::<Vec<_>>()
+        );
+        for (i, p) in orders.iter().enumerate() {
+            assert!(
+                *p >= 0.9,
+                "order {p} between dt = {} and {}",
+                dts[i],
+                dts[i + 1]
+            );
+        }
+        assert!(
+            orders.iter().all(|p| *p > 1.8),
+            "φ is second order: {orders:?}"
+        );
+        // Large steps: dt_max_hint's claim (≤ 0.05 mV at 0.25 ms) and dt = 1 ms.
+        let e_big = sm_errors(&[1.0, 0.5, model().dt_max_hint()], 1.0);
+        eprintln!(
+            "smooth muscle: dt [1.0, 0.5, 0.25] → max|φ err| {:?} mV",
+            e_big.iter().map(|v| format!("{v:.3e}")).collect::<Vec<_>>()
+        );
+        assert!(e_big[2] < 0.05 && e_big[0] < 1.0, "{e_big:?}");
+    }
+
+    #[test]
+    fn large_steps_stay_bounded_and_physical() {
+        for zeta in [0.5, 100.0] {
+            let m = SmoothMuscle::new(SmoothMuscleParams {
+                zeta,
+                ..Default::default()
+            })
+            .unwrap();
+            for dt in [0.5, 2.0, 10.0] {
+                let mut y = m.resting_state();
+                let n = (3000.0 / dt) as usize;
+                for k in 0..n {
+                    let t = k as f64 * dt;
+                    m.step(&mut y, dt, calibrated_train().mean_current(t, t + dt));
+                    assert!(
+                        y[0].is_finite() && (-95.0..61.0).contains(&y[0]),
+                        "dt {dt}: {y:?}"
+                    );
+                    assert!(
+                        y[1..5].iter().all(|g| (0.0..=1.0).contains(g)),
+                        "dt {dt}: {y:?}"
+                    );
+                    assert!(y[idx::CA] >= 0.0 && y[idx::CA] < 50.0, "dt {dt}: {y:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn currents_sum_to_i_ion_and_drive_phi() {
+        let m = model();
+        let mut y = m.resting_state();
+        y[idx::PHI] = -30.0;
+        y[idx::M] = 0.5;
+        y[idx::N] = 0.3;
+        y[idx::Z] = 0.2;
+        let cur = m.currents(&y);
+        let names: Vec<_> = cur.iter().map(|c| c.0).collect();
+        assert_eq!(names, ["i_na", "i_k", "i_cl", "i_ion", "j_ca"]);
+        assert_eq!(cur[4].1, "uM/ms");
+        let sum = cur[0].2 + cur[1].2 + cur[2].2;
+        assert!((sum - m.i_ion(&y)).abs() < 1e-12 && (cur[3].2 - sum).abs() < 1e-12);
+        let mut dy = [0.0; MAX_STATE];
+        m.rhs(&y, 3.0, &mut dy);
+        assert!((dy[0] - (3.0 - sum) / m.c_m()).abs() < 1e-12);
+        assert!((dy[idx::CA] - (cur[4].2 - m.params().k_ca_out * y[idx::CA])).abs() < 1e-15);
+    }
+
+    #[test]
+    fn params_serde_and_validation() {
+        let p: SmoothMuscleParams = serde_json::from_str(r#"{"zeta": 2.0, "tau_z": 500}"#).unwrap();
+        assert_eq!(
+            p,
+            SmoothMuscleParams {
+                zeta: 2.0,
+                tau_z: 500.0,
+                ..Default::default()
+            }
+        );
+        assert!(serde_json::from_str::<SmoothMuscleParams>(r#"{"zeta_typo": 1}"#).is_err());
+        let back: SmoothMuscleParams =
+            serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+        assert_eq!(back, p);
+        SmoothMuscleParams::default().validate().unwrap();
+        let bad = SmoothMuscleParams {
+            g_cl: 0.0,
+            tau_z: -1.0,
+            phi_z: 300.0,
+            ..Default::default()
+        };
+        let e = bad.validate().unwrap_err();
+        assert!(e.contains("g_cl = 0: must be > 0 (mS/cm²)"), "{e}");
+        assert!(e.contains("tau_z = -1: must be > 0 (ms)"), "{e}");
+        assert!(e.contains("phi_z = 300: must be in [−200, 200] mV"), "{e}");
+        assert!(SmoothMuscle::new(bad).is_err());
+    }
+
+    /// Prints the calibration tables of `docs/cell-calibration.md` (run with
+    /// `cargo test --release -- --ignored --nocapture calibration_report`).
+    #[test]
+    #[ignore]
+    fn calibration_report() {
+        let m = model();
+        let r = m.resting_state();
+        println!(
+            "rest: φ = {:.3} mV, m = {:.5}, h = {:.5}, n = {:.5}, z = {:.6}, Ca = {:.4} µM",
+            r[0], r[1], r[2], r[3], r[4], r[5]
+        );
+        let th = threshold_5ms(&m);
+        println!("threshold (5 ms pulse, dt 0.01): {th:.3} µA/cm²");
+        println!("| amplitude (µA/cm², 5 ms) | peak φ (mV) | depolarisation (mV) | ∫(z∞ − z∞,rest) dt (ms) |");
+        println!("|---|---|---|---|");
+        let zr = m.z_inf(r[0]);
+        let mut amps = vec![10.0, 0.97 * th, 1.03 * th, 20.0, 22.0, 25.0, 30.0, 50.0];
+        amps.sort_by(f64::total_cmp);
+        for a in amps {
+            let (tr, _) = reference(
+                &m,
+                &StimulusTrain::single(a, 5.0, 10.0),
+                150.0,
+                0.01,
+                1e-10,
+                1e-12,
+            );
+            let phi = tr.column("phi").unwrap();
+            let pk = phi.iter().cloned().fold(f64::MIN, f64::max);
+            let zint: f64 = phi.iter().map(|&v| (m.z_inf(v) - zr) * 0.01).sum();
+            println!("| {a:.2} | {pk:.2} | {:.2} | {zint:.1} |", pk - r[0]);
+        }
+        for period in [100.0, 150.0, 200.0, 250.0] {
+            let train = StimulusTrain {
+                period,
+                ..calibrated_train()
+            };
+            let (tr, _) = reference(&m, &train, 4000.0, 0.1, 1e-10, 1e-12);
+            let ca = tr.column("ca").unwrap();
+            let (i, pk) = ca
+                .iter()
+                .enumerate()
+                .fold((0, 0.0), |b, (i, &c)| if c > b.1 { (i, c) } else { b });
+            let phi = tr.column("phi").unwrap();
+            let spikes: Vec<String> = (0..5)
+                .map(|k| {
+                    let t0 = train.start + k as f64 * period;
+                    let p =
+                        tr.t.iter()
+                            .zip(phi)
+                            .filter(|(t, _)| **t >= t0 && **t < t0 + period)
+                            .map(|(_, p)| *p)
+                            .fold(f64::MIN, f64::max);
+                    format!("{:.1}", p - r[0])
+                })
+                .collect();
+            let t_below =
+                tr.t.iter()
+                    .zip(ca)
+                    .filter(|(t, c)| **t > tr.t[i] && **c >= 0.1)
+                    .map(|(t, _)| *t)
+                    .fold(0.0, f64::max);
+            println!("train period {period} ms: Ca peak {pk:.4} µM at t = {:.0} ms; spikes {}; Ca ≥ 0.1 until t = {:.0} ms (of 4000)", tr.t[i], spikes.join(" "), t_below);
+        }
     }
 }
