@@ -92,15 +92,8 @@ fn check(law: Law, pressure: PressureLaw, amp: f64) -> (f64, f64) {
 
 fn paper(w: Wrinkling) -> Law {
     Law::Miftahof(Miftahof {
-        c1: 5.0,
-        c2: 10.0,
-        c3: 1.0,
-        c4: 1.5,
-        c5: 4.0,
-        c6: 0.3,
-        c14: 18.85,
-        c_shear: 0.5,
         wrinkling: w,
+        ..Miftahof::default()
     })
 }
 

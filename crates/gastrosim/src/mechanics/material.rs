@@ -92,6 +92,24 @@ pub struct Miftahof {
     pub wrinkling: Wrinkling,
 }
 
+impl Default for Miftahof {
+    /// The starting set of NOTES §4 (the one place these constants are written; the
+    /// scenario defaults and the tests read them from here).
+    fn default() -> Self {
+        Self {
+            c1: 5.0,
+            c2: 10.0,
+            c3: 1.0,
+            c4: 1.5,
+            c5: 4.0,
+            c6: 0.3,
+            c14: 18.85,
+            c_shear: 0.5,
+            wrinkling: Wrinkling::TensionField,
+        }
+    }
+}
+
 impl Miftahof {
     /// Fibre part: energy and `(∂W/∂y, ∂W/∂x) = (T_c, T_l)` at `x = λ_l − 1`, `y = λ_c − 1`.
     #[inline(always)]
@@ -288,15 +306,8 @@ mod tests {
 
     fn paper(wr: Wrinkling) -> Miftahof {
         Miftahof {
-            c1: 5.0,
-            c2: 10.0,
-            c3: 1.0,
-            c4: 1.5,
-            c5: 4.0,
-            c6: 0.3,
-            c14: 18.85,
-            c_shear: 0.5,
             wrinkling: wr,
+            ..Miftahof::default()
         }
     }
 

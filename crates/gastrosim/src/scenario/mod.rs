@@ -236,16 +236,17 @@ pub struct MaterialSpec {
 
 impl Default for MaterialSpec {
     fn default() -> Self {
+        let m = mechanics::Miftahof::default();
         Self {
             law: LawKind::Miftahof,
-            c1: 5.0,
-            c2: 10.0,
-            c3: 1.0,
-            c4: 1.5,
-            c5: 4.0,
-            c6: 0.3,
-            c14: 18.85,
-            c_shear: 0.5,
+            c1: m.c1,
+            c2: m.c2,
+            c3: m.c3,
+            c4: m.c4,
+            c5: m.c5,
+            c6: m.c6,
+            c14: m.c14,
+            c_shear: m.c_shear,
             mu_h: 10.0,
             wrinkling: WrinklingKind::TensionField,
             rho0_g_per_cm2: 0.3,
