@@ -206,6 +206,27 @@ fn run_cmd(
                 }
                 (None, None) => {}
             }
+            if let Some(c) = &s.coupling {
+                println!(
+                    "inflation   {} steps, residual {:.2e}: {:.1} mL at {:.4} kPa",
+                    c.inflation_steps,
+                    c.inflation_residual,
+                    c.inflated_volume_ml,
+                    c.inflated_pressure_kpa
+                );
+                println!(
+                    "coupled     mechanics dt {:.3} ms (elastic limit {:.3} ms), {} electrical steps each; final {:.1} mL at {:.4} kPa",
+                    c.dt_mech_ms, c.mech_limit_ms, c.ep_steps_per_mech_step, s.volume_ml, s.pressure_kpa
+                );
+                println!(
+                    "active      max T^a_c {:.3} mN/cm, max T^a_l {:.3} mN/cm",
+                    c.max_active_mn_per_cm[0], c.max_active_mn_per_cm[1]
+                );
+                println!(
+                    "energy      W_active {:.4e}, dissipation {:.4e}, ΔE {:.4e} mN·cm; balance residual {:.2e}",
+                    c.budget.active_work, c.budget.dissipation, c.energy_change, c.energy_balance_residual
+                );
+            }
             println!(
                 "{:<10} {:>10} {:>10} {:>10}  unit",
                 "field", "min", "mean", "max"
@@ -232,7 +253,12 @@ fn run_cmd(
         Err(e) => {
             let code = e.exit_code();
             let msg = match &e {
-                RunError::Failed(_) => format!("{e} (summary.json written with status \"failed\")"),
+                RunError::Failed(_) | RunError::Electro(_) | RunError::Coupling(_) => {
+                    format!("{e} (summary.json written with status \"failed\")")
+                }
+                RunError::Incomplete(_) => {
+                    format!("{e} (summary.json written with status \"incomplete\")")
+                }
                 _ => e.to_string(),
             };
             Err(Failure { code, msg })

@@ -335,3 +335,68 @@ fn single_cell_run_writes_csv_and_plot() {
     assert_eq!(o.status.code(), Some(2));
     assert!(error_line(&o).contains("unknown cell model"));
 }
+
+#[test]
+fn electromechanical_run_writes_coupled_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("em");
+    let o = run(&[
+        "run",
+        "--scenario",
+        "electromechanical",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "grid.around=24",
+        "--set",
+        "grid.along=22",
+        "--set",
+        "time.t_end_s=0.04",
+        "--set",
+        "output.every_s=0.02",
+        "--set",
+        "output.maps_at_s=[0.02]",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("inflation ") && stdout.contains("energy "),
+        "{stdout}"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "complete");
+    let c = &s["coupling"];
+    assert!(c["inflation_steps"].as_u64().unwrap() > 0);
+    assert!(c["dt_mech_ms"].as_f64().unwrap() > 0.0);
+    assert!(c["regions_over_run"]["body-greater-anterior"]["phi_c"]["max"].is_number());
+    for f in ["Ta_c", "Ta_l", "phi_c", "lambda_c", "T_c"] {
+        assert!(s["fields"][f]["max"].is_number(), "summary lacks {f}");
+    }
+    let header = std::fs::read_to_string(out.join("probes.csv")).unwrap();
+    let header = header.lines().next().unwrap().to_string();
+    for col in [
+        "pacemaker.phi_c (mV)",
+        "pacemaker.ca_l (uM)",
+        "pacemaker.Ta_c (mN/cm)",
+        "pacemaker.lambda_l (1)",
+        "pacemaker.T_c (mN/cm)",
+    ] {
+        assert!(header.contains(col), "probes.csv lacks {col}: {header}");
+    }
+    let rt = std::fs::read_to_string(out.join("regions_time.csv")).unwrap();
+    assert!(rt.starts_with("t (s),region,field,unit,min,mean,max\n"));
+    let times: std::collections::BTreeSet<&str> = rt
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert!(times.len() >= 3, "{times:?}");
+    let vts = String::from_utf8_lossy(&std::fs::read(out.join("fields/frame_0001.vts")).unwrap())
+        .into_owned();
+    for a in ["Ta_c", "Ta_l", "phi_l", "lambda_c", "T_c", "region"] {
+        assert!(vts.contains(&format!("Name=\"{a}\"")), "frame lacks {a}");
+    }
+    assert!(out.join("maps/inflated/T_c.png").is_file());
+    assert!(out.join("maps/t_0.020s/phi_c.png").is_file());
+}

@@ -32,6 +32,22 @@ pub enum Mode {
     Relax,
     /// Physical explicit dynamics (viscosity on).
     Dynamic,
+    /// Physical dynamics with the viscous term implicit (the electromechanical stepper):
+    /// each half kick of the elastic, active and pressure forces is followed by the implicit
+    /// damping sub-step of [`crate::mechanics::viscous`], so only the elastic limit `2/ω_max`
+    /// restricts the step.
+    Viscous,
+}
+
+/// The running energy budget of a [`Mode::Viscous`] run (mN·cm), from the start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Budget {
+    /// Work done by the active forces, `Σ −ΔΦ_a` over steps with frozen `T^a`.
+    pub active_work: f64,
+    /// Kinetic energy removed by the damping sub-steps (exact).
+    pub kinetic_loss: f64,
+    /// Viscous dissipation `Σ h v⁺ᵀ C v⁺` (the physical dissipation of the scheme's velocities).
+    pub dissipation: f64,
 }
 
 /// The measured explicit stability limit.
@@ -109,6 +125,9 @@ pub struct Simulation {
     pub residual: f64,
     /// Last kinetic energy (mN·cm).
     pub kinetic: f64,
+    /// Energy budget ([`Mode::Viscous`]).
+    pub budget: Budget,
+    viscous: Option<crate::mechanics::viscous::ImplicitViscosity>,
     ws: Workspace,
     inv_mass: Vec<f64>,
     row: Vec<[f64; 3]>,
@@ -177,6 +196,12 @@ impl Simulation {
             info: ForceInfo::default(),
             residual: f64::INFINITY,
             kinetic: 0.0,
+            budget: Budget::default(),
+            viscous: if mode == Mode::Viscous {
+                Some(crate::mechanics::viscous::ImplicitViscosity::new(&membrane))
+            } else {
+                None
+            },
             ws: Workspace::new(g),
             inv_mass,
             row: vec![[0.0; 3]; g.n2],
@@ -218,6 +243,38 @@ impl Simulation {
             None
         };
         self.info = self.membrane.forces(&self.x, v, self.t, &mut self.ws);
+    }
+
+    /// Switch the stepping mode at the current state (e.g. from the inflation's relaxation to
+    /// the electromechanical [`Mode::Viscous`]): velocities are zeroed, the energy budget is
+    /// reset, the stability limit is re-measured and, for the automatic step, the step is
+    /// set to `safety` × the new limit.
+    pub fn set_mode(&mut self, mode: Mode) {
+        self.mode = mode;
+        self.v.iter_mut().for_each(|v| *v = [0.0; 3]);
+        self.viscous = if mode == Mode::Viscous {
+            Some(crate::mechanics::viscous::ImplicitViscosity::new(
+                &self.membrane,
+            ))
+        } else {
+            None
+        };
+        self.budget = Budget::default();
+        self.ke_prev = 0.0;
+        self.kinetic = 0.0;
+        self.stability = self.measure_stability(self.t);
+        if let Some(safety) = self.auto_safety {
+            self.dt = safety * self.stability.dt_max;
+        }
+        self.evaluate();
+    }
+
+    /// `vᵀ C v` (mN·cm/ms) at the current state: twice the Rayleigh dissipation function of
+    /// the viscous term (0 outside [`Mode::Viscous`]).
+    pub fn dissipation_rate(&self) -> f64 {
+        self.viscous.as_ref().map_or(0.0, |iv| {
+            iv.dissipation_rate(&self.membrane, &self.x, &self.v)
+        })
     }
 
     /// Re-evaluate the forces at the current state, after the operator's inputs changed
@@ -402,6 +459,18 @@ impl Simulation {
 
     /// Advance one step.
     pub fn step(&mut self) -> Result<(), SimError> {
+        self.step_inner(None)
+    }
+
+    /// Advance one step in which the active forces change to `next` at the end of the step:
+    /// the first half kick uses the current `T^a`, the forces at the new positions (and the
+    /// second half kick) use `next`. Saves the re-evaluation of [`Self::reevaluate`] in a
+    /// coupled run. The active work is accounted with `T^a` frozen over the drift.
+    pub fn step_with_active(&mut self, next: &[[f64; 2]]) -> Result<(), SimError> {
+        self.step_inner(Some(next))
+    }
+
+    fn step_inner(&mut self, next: Option<&[[f64; 2]]>) -> Result<(), SimError> {
         if let Some(safety) = self.auto_safety {
             if self.steps > 0 && self.steps.is_multiple_of(self.recheck_every) {
                 self.stability = self.measure_stability(self.t);
@@ -410,18 +479,37 @@ impl Simulation {
         }
         let dt = self.dt;
         let h = 0.5 * dt;
+        let phi_a_start = self.info.active_potential;
         {
-            let (x, v, f, im) = (&mut self.x, &mut self.v, &self.ws.force, &self.inv_mass);
-            x.par_iter_mut()
-                .zip(v.par_iter_mut())
-                .enumerate()
-                .for_each(|(k, (xk, vk))| {
-                    let a = im[k];
-                    *vk = crate::vec3::axpy(*vk, h * a, f[k]);
-                    *xk = crate::vec3::axpy(*xk, dt, *vk);
-                });
+            let (v, f, im) = (&mut self.v, &self.ws.force, &self.inv_mass);
+            v.par_iter_mut().enumerate().for_each(|(k, vk)| {
+                *vk = crate::vec3::axpy(*vk, h * im[k], f[k]);
+            });
+        }
+        if let Some(visc) = self.viscous.as_mut() {
+            let d = visc.damp(&self.membrane, &self.x, &mut self.v, h);
+            self.budget.kinetic_loss += d.kinetic_loss;
+            self.budget.dissipation += d.dissipation;
+        }
+        {
+            let v = &self.v;
+            self.x
+                .par_iter_mut()
+                .zip(v.par_iter())
+                .for_each(|(xk, vk)| *xk = crate::vec3::axpy(*xk, dt, *vk));
         }
         self.t += dt;
+        let phi_a_end_frozen = match next {
+            Some(ta) => {
+                let e = self.membrane.active_potential(&self.x);
+                match self.membrane.active.as_mut() {
+                    Some(a) => a.copy_from_slice(ta),
+                    None => self.membrane.active = Some(ta.to_vec()),
+                }
+                Some(e)
+            }
+            None => None,
+        };
         self.evaluate();
         if !(self.info.volume.is_finite() && self.info.elastic_energy.is_finite()) {
             return Err(self.non_finite());
@@ -446,6 +534,27 @@ impl Simulation {
                 });
         }
         self.steps += 1;
+        if self.mode == Mode::Viscous {
+            self.budget.active_work +=
+                phi_a_start - phi_a_end_frozen.unwrap_or(self.info.active_potential);
+        }
+        if let Some(visc) = self.viscous.as_mut() {
+            let d = visc.damp(&self.membrane, &self.x, &mut self.v, h);
+            self.budget.kinetic_loss += d.kinetic_loss;
+            self.budget.dissipation += d.dissipation;
+            let n1 = self.membrane.grid.n1;
+            let (v, im) = (&self.v, &self.inv_mass);
+            self.row.par_iter_mut().enumerate().for_each(|(j, r)| {
+                let mut ke = 0.0;
+                for i in 0..n1 {
+                    let k = i + n1 * j;
+                    if im[k] > 0.0 {
+                        ke += 0.5 * dot(v[k], v[k]) / im[k];
+                    }
+                }
+                r[0] = ke;
+            });
+        }
         let ke: f64 = self.row.iter().map(|r| r[0]).sum();
         if !ke.is_finite() {
             return Err(self.non_finite());
@@ -509,6 +618,14 @@ impl Simulation {
             elastic: self.info.elastic_energy,
             pressure: self.membrane.pressure.potential(self.info.volume),
         }
+    }
+
+    /// The region name of node `k`.
+    pub fn region_name(&self, k: usize) -> String {
+        self.region_names
+            .get(*self.region_of.get(k).unwrap_or(&0) as usize)
+            .cloned()
+            .unwrap_or_default()
     }
 
     fn non_finite(&self) -> SimError {

@@ -243,20 +243,8 @@ fn uniform_active_contraction_of_a_closed_tube_matches_the_analytic_equilibrium(
     let (lc, ll, tc_nominal) = (m[1], m[2], m[5]);
     let p = sim.info.pressure;
     let law = scn.law();
-    let exact = newton2(
-        |x| {
-            let (tc, tl) = law.fibre_tensions(x[0], x[1]);
-            [(tc + ta) / x[1] - p * x[0], tl / x[0] - 0.5 * p * x[0]]
-        },
-        [1.1, 1.1],
-    );
-    let passive = newton2(
-        |x| {
-            let (tc, tl) = law.fibre_tensions(x[0], x[1]);
-            [tc / x[1] - p * x[0], tl / x[0] - 0.5 * p * x[0]]
-        },
-        [1.1, 1.1],
-    );
+    let exact = closed_tube_state(&law, p, ta);
+    let passive = closed_tube_state(&law, p, 0.0);
     println!("T^a(0.6 µM) = {ta:.4} mN/cm; λ_c = {lc:.6} (exact {:.6}, passive {:.6}), λ_l = {ll:.6} (exact {:.6}); nominal T_c = {tc_nominal:.4}", exact[0], passive[0], exact[1]);
     assert!(
         exact[0] < passive[0] - 0.01,

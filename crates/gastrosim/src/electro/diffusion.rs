@@ -43,6 +43,7 @@ pub struct Conductivity {
 #[derive(Debug, Clone)]
 pub struct SurfaceDiffusion {
     grid: Grid,
+    sigma: Conductivity,
     stencil: Vec<[f64; 9]>,
     area: Vec<f64>,
 }
@@ -66,8 +67,30 @@ impl SurfaceDiffusion {
     /// Assemble on positions `x` (cm) with conductivity `sigma`.
     pub fn new(grid: Grid, x: &[V3], sigma: Conductivity) -> Self {
         let n = grid.nodes();
-        let mut stencil = vec![[0.0; 9]; n];
-        let mut area = vec![0.0; n];
+        let mut op = Self {
+            grid,
+            sigma,
+            stencil: vec![[0.0; 9]; n],
+            area: vec![0.0; n],
+        };
+        op.update(x);
+        op
+    }
+
+    /// The conductivity.
+    pub fn conductivity(&self) -> Conductivity {
+        self.sigma
+    }
+
+    /// Re-assemble in place on new positions `x` (cm): the deformed surface of a coupled run
+    /// (allocation free).
+    pub fn update(&mut self, x: &[V3]) {
+        let grid = self.grid;
+        let sigma = self.sigma;
+        let stencil = &mut self.stencil;
+        let area = &mut self.area;
+        stencil.iter_mut().for_each(|s| *s = [0.0; 9]);
+        area.iter_mut().for_each(|a| *a = 0.0);
         for j in 0..grid.n2 - 1 {
             for i in 0..grid.n1 {
                 let nodes = grid.cell_nodes(i, j);
@@ -112,15 +135,10 @@ impl SurfaceDiffusion {
                 }
             }
         }
-        for (st, &a) in stencil.iter_mut().zip(&area) {
+        for (st, &a) in stencil.iter_mut().zip(area.iter()) {
             for c in st.iter_mut() {
                 *c /= a;
             }
-        }
-        Self {
-            grid,
-            stencil,
-            area,
         }
     }
 

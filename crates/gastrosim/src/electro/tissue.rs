@@ -76,6 +76,15 @@ impl Propagation {
             }
         }
     }
+    /// Re-assemble the local operators on new positions `x` (cm): the surface deformed by the
+    /// mechanics. The nonlocal remainder of the bidomain keeps its frozen coefficients.
+    pub fn update_geometry(&mut self, x: &[crate::vec3::V3]) {
+        match self {
+            Propagation::Local(op) => op.update(x),
+            Propagation::Bidomain { l0, .. } => l0.update(x),
+        }
+    }
+
     /// Bound of the spectral radius of the operator (mS/cm² per unit φ). For the bidomain
     /// the multiplier lies between `1/(1+μ1)` and `1/(1+μ2)`, both below 1, so `ρ(L_0)` bounds it.
     pub fn spectral_bound(&self) -> f64 {
@@ -145,6 +154,17 @@ impl<M: CellModel> Layer<M> {
             out[j * n1..(j + 1) * n1].copy_from_slice(&self.other[base..base + n1]);
         }
         out
+    }
+
+    /// State variable `v` (0 = φ) at node `k` (no copy).
+    #[inline]
+    pub fn state_at(&self, v: usize, k: usize) -> f64 {
+        if v == 0 {
+            return self.phi[k];
+        }
+        let (n1, ns) = (self.grid.n1, self.model.n_state());
+        let (i, j) = (k % n1, k / n1);
+        self.other[(j * (ns - 1) + v - 1) * n1 + i]
     }
 
     /// Number of state variables of the layer's cell model.
@@ -225,6 +245,11 @@ impl<M: CellModel> Layer<M> {
         }
     }
 
+    /// Re-assemble the propagation operator on the deformed surface `x` (cm).
+    pub fn update_geometry(&mut self, x: &[crate::vec3::V3]) {
+        self.prop.update_geometry(x);
+    }
+
     /// Largest stable explicit propagation sub-step (ms).
     pub fn propagation_dt_limit(&self) -> f64 {
         let b = self.prop.spectral_bound();
@@ -303,9 +328,21 @@ pub struct Tissue<M: CellModel> {
     pub threshold: f64,
     /// Steps taken.
     pub steps: u64,
+    /// Fraction of the explicit propagation limit used by each sub-step.
+    pub safety: f64,
 }
 
 impl<M: CellModel> Tissue<M> {
+    /// Re-assemble every layer's propagation operator on the deformed surface `x` (cm) and
+    /// re-choose the sub-step counts for the new explicit limits.
+    pub fn update_geometry(&mut self, x: &[crate::vec3::V3]) {
+        for (l, layer) in self.layers.iter_mut().enumerate() {
+            layer.update_geometry(x);
+            self.n_sub[l] =
+                ((self.dt / (self.safety * layer.propagation_dt_limit())).ceil() as usize).max(1);
+        }
+    }
+
     /// Assemble; `safety` ∈ (0, 1] is the fraction of the explicit propagation limit used by
     /// each sub-step.
     pub fn new(
@@ -327,6 +364,7 @@ impl<M: CellModel> Tissue<M> {
             n_sub,
             threshold,
             steps: 0,
+            safety,
         }
     }
 

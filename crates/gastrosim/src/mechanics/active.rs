@@ -28,6 +28,11 @@ pub struct ActiveLaw {
     pub ca_min_um: f64,
     /// Saturation above which the force is maximal (µM).
     pub ca_max_um: f64,
+    /// Optional length–tension factor `max(0, 1 − ((λ − λ_opt)/width)²)` on the fibre
+    /// stretch; `0` (the default) switches it off. Width of the parabola (1).
+    pub length_tension_width: f64,
+    /// Fibre stretch of the largest active force (1), for the length–tension factor.
+    pub lambda_opt: f64,
 }
 
 impl Default for ActiveLaw {
@@ -40,6 +45,8 @@ impl Default for ActiveLaw {
             c11: 14.34,
             ca_min_um: 0.1,
             ca_max_um: 1.0,
+            length_tension_width: 0.0,
+            lambda_opt: 1.2,
         }
     }
 }
@@ -56,6 +63,16 @@ impl ActiveLaw {
             0.0
         } else {
             self.poly(ca.min(self.ca_max_um)) - self.poly(self.ca_min_um)
+        }
+    }
+    /// The length–tension factor at fibre stretch `lambda` (1 when switched off).
+    #[inline]
+    pub fn length_tension(&self, lambda: f64) -> f64 {
+        if self.length_tension_width > 0.0 {
+            let u = (lambda - self.lambda_opt) / self.length_tension_width;
+            (1.0 - u * u).max(0.0)
+        } else {
+            1.0
         }
     }
     /// The plateau `max T^a` (mN/cm).
@@ -82,6 +99,15 @@ impl ActiveLaw {
                 "ca_max_um = {}: must be finite and > ca_min_um = {} ≥ 0",
                 self.ca_max_um, self.ca_min_um
             ));
+        }
+        if !(self.length_tension_width >= 0.0 && self.length_tension_width.is_finite()) {
+            return Err(format!(
+                "length_tension_width = {}: must be ≥ 0 (0 = off)",
+                self.length_tension_width
+            ));
+        }
+        if !(self.lambda_opt > 0.0 && self.lambda_opt.is_finite()) {
+            return Err(format!("lambda_opt = {}: must be > 0", self.lambda_opt));
         }
         let n = 1000;
         let mut prev = 0.0;

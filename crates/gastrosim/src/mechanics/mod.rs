@@ -13,6 +13,7 @@
 pub mod active;
 pub mod material;
 pub mod pressure;
+pub mod viscous;
 
 pub use active::ActiveLaw;
 pub use material::{Kinematics, Law, LawEval, MembraneLaw, Miftahof, NeoHookean, Wrinkling};
@@ -72,8 +73,8 @@ pub struct Workspace {
     pub dv: Vec<V3>,
     /// Total nodal force (after boundary conditions).
     pub force: Vec<V3>,
-    /// Per cell row: `[elastic energy, volume]`.
-    row: Vec<[f64; 2]>,
+    /// Per cell row: `[elastic energy, volume, active potential]`.
+    row: Vec<[f64; 3]>,
 }
 
 impl Workspace {
@@ -84,7 +85,7 @@ impl Workspace {
             f_el: vec![[0.0; 3]; n],
             dv: vec![[0.0; 3]; n],
             force: vec![[0.0; 3]; n],
-            row: vec![[0.0; 2]; grid.n2 - 1],
+            row: vec![[0.0; 3]; grid.n2 - 1],
         }
     }
 }
@@ -98,6 +99,10 @@ pub struct ForceInfo {
     pub pressure: f64,
     /// Elastic energy (mN·cm).
     pub elastic_energy: f64,
+    /// Potential of the active forces at their current values,
+    /// `Φ_a = Σ_q w_q (T^a_c λ_c + T^a_l λ_l)` (mN·cm): the active force is `−∂Φ_a/∂x` at
+    /// fixed `T^a`, so the work of the active forces over a step with frozen `T^a` is `−ΔΦ_a`.
+    pub active_potential: f64,
 }
 
 /// One quadrature corner evaluated: the law plus the viscous fibre forces.
@@ -198,6 +203,13 @@ impl Membrane {
             || (j == self.grid.n2 - 1 && self.ends[1] == EndCondition::Clamped)
     }
 
+    /// Is node `k` on an end ring (clamped or sliding, so not fully free)?
+    #[inline]
+    pub fn is_constrained(&self, k: usize) -> bool {
+        let j = k / self.grid.n1;
+        j == 0 || j == self.grid.n2 - 1
+    }
+
     /// Project a nodal vector onto the admissible motions of node `k`.
     #[inline(always)]
     pub fn constrain(&self, k: usize, f: V3) -> V3 {
@@ -276,9 +288,11 @@ impl Membrane {
         }
         let mut elastic = 0.0;
         let mut volume = 0.0;
+        let mut active = 0.0;
         for r in &ws.row {
             elastic += r[0];
             volume += r[1];
+            active += r[2];
         }
         // End caps (serial: one ring each).
         for start in [true, false] {
@@ -295,11 +309,12 @@ impl Membrane {
             volume,
             pressure: p,
             elastic_energy: elastic,
+            active_potential: active,
         }
     }
 
     /// One cell row `j`: add its forces into node rows j, j+1 (`fch`, `dch` start at node row
-    /// j) and return `[elastic energy, oriented volume]` of the row.
+    /// j) and return `[elastic energy, oriented volume, active potential]` of the row.
     #[inline]
     fn cell_row(
         &self,
@@ -309,10 +324,11 @@ impl Membrane {
         k: f64,
         fch: &mut [V3],
         dch: &mut [V3],
-    ) -> [f64; 2] {
+    ) -> [f64; 3] {
         let g = self.grid;
         let n1 = g.n1;
         let mut energy = 0.0;
+        let mut active = 0.0;
         let mut vol = 0.0;
         let o = self.origin;
         for i in 0..n1 {
@@ -339,6 +355,7 @@ impl Membrane {
                 );
                 let w = 0.25 * r.sqrt_a;
                 energy += w * cs.law.w;
+                active += w * (act[0] * cs.lambda[0] + act[1] * cs.lambda[1]);
                 let s = cs.law.s;
                 add_to(
                     &mut ge[ci],
@@ -365,7 +382,58 @@ impl Membrane {
                 add_to(&mut dch[slots[a]], scale(self.orientation, gq[a]));
             }
         }
-        [energy, self.orientation * vol]
+        [energy, self.orientation * vol, active]
+    }
+}
+
+impl Membrane {
+    /// The active potential `Φ_a = Σ_q w_q (T^a_c λ_c + T^a_l λ_l)` at `x` with the current
+    /// active forces (mN·cm; 0 when passive). Serial, no allocation.
+    pub fn active_potential(&self, x: &[V3]) -> f64 {
+        let Some(act) = self.active.as_ref() else {
+            return 0.0;
+        };
+        let g = self.grid;
+        let mut s = 0.0;
+        for j in 0..g.n2 - 1 {
+            for i in 0..g.n1 {
+                let nodes = g.cell_nodes(i, j);
+                let e = cell_edges(&nodes.map(|m| x[m]));
+                for (q, r) in self.refc[i + g.n1 * j].iter().enumerate() {
+                    let (ci, li) = CORNER_EDGES[q];
+                    let a = act[nodes[surface::CORNER_NODE[q]]];
+                    let lc = (dot(e[ci], e[ci]) * r.inv_a11).sqrt();
+                    let ll = (dot(e[2 + li], e[2 + li]) * r.inv_a22).sqrt();
+                    s += 0.25 * r.sqrt_a * (a[0] * lc + a[1] * ll);
+                }
+            }
+        }
+        s
+    }
+
+    /// Nodal fibre stretches `[λ_c, λ_l]` at `x` (means of the corners at each node) into
+    /// `out` (no allocation; serial).
+    pub fn node_stretches(&self, x: &[V3], out: &mut [[f64; 2]]) {
+        let g = self.grid;
+        out.iter_mut().for_each(|o| *o = [0.0; 2]);
+        for j in 0..g.n2 - 1 {
+            for i in 0..g.n1 {
+                let nodes = g.cell_nodes(i, j);
+                let e = cell_edges(&nodes.map(|m| x[m]));
+                for (q, r) in self.refc[i + g.n1 * j].iter().enumerate() {
+                    let (ci, li) = CORNER_EDGES[q];
+                    let o = &mut out[nodes[surface::CORNER_NODE[q]]];
+                    o[0] += (dot(e[ci], e[ci]) * r.inv_a11).sqrt();
+                    o[1] += (dot(e[2 + li], e[2 + li]) * r.inv_a22).sqrt();
+                }
+            }
+        }
+        // Interior nodes have 4 corners, end-ring nodes 2.
+        for (k, o) in out.iter_mut().enumerate() {
+            let c = if self.is_constrained(k) { 2.0 } else { 4.0 };
+            o[0] /= c;
+            o[1] /= c;
+        }
     }
 }
 

@@ -103,6 +103,37 @@ impl FieldTables {
     }
 }
 
+/// Per-region statistics accumulated over the output times of a run: the smallest minimum,
+/// the largest maximum and the mean of the (area-weighted) means.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Envelope {
+    /// Region → field → statistics over the run.
+    pub regions: BTreeMap<String, BTreeMap<String, Stats>>,
+    /// Number of samples merged.
+    pub samples: usize,
+    #[serde(skip)]
+    sums: BTreeMap<(String, String), f64>,
+}
+
+impl Envelope {
+    /// Merge one output time.
+    pub fn add(&mut self, t: &FieldTables) {
+        self.samples += 1;
+        for (r, m) in &t.regions {
+            let e = self.regions.entry(r.clone()).or_default();
+            for (f, s) in m {
+                let sum = self.sums.entry((r.clone(), f.clone())).or_insert(0.0);
+                *sum += s.mean;
+                let n = self.samples as f64;
+                let cur = e.entry(f.clone()).or_insert(*s);
+                cur.min = cur.min.min(s.min);
+                cur.max = cur.max.max(s.max);
+                cur.mean = *sum / n;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

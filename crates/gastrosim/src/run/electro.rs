@@ -82,11 +82,13 @@ pub fn electro_fields(tissue: &Tissue<Cell>) -> Vec<NamedField> {
     out
 }
 
-fn write_frame(
+/// Write one VTK frame of `fields` on positions `x` and add it to the collection.
+pub(super) fn write_frame(
     dir: &Path,
     pvd: &mut vtk::PvdCollection,
     count: &mut usize,
     surf: &ReferenceSurface,
+    x: &[crate::vec3::V3],
     fields: &[NamedField],
     t_s: f64,
 ) -> Result<(), OutputError> {
@@ -112,24 +114,16 @@ fn write_frame(
         path: path.clone(),
         msg: e.to_string(),
     };
-    vtk::write_vts_at(
-        &path,
-        Some(t_s),
-        surf.grid.n1,
-        surf.grid.n2,
-        &surf.x,
-        &arrays,
-    )
-    .map_err(io)?;
+    vtk::write_vts_at(&path, Some(t_s), surf.grid.n1, surf.grid.n2, x, &arrays).map_err(io)?;
     pvd.push(t_s, &format!("fields/{name}")).map_err(io)?;
     *count += 1;
     Ok(())
 }
 
-struct Probes {
-    names: Vec<(String, usize)>,
-    header: String,
-    rows: String,
+pub(super) struct Probes {
+    pub(super) names: Vec<(String, usize)>,
+    pub(super) header: String,
+    pub(super) rows: String,
 }
 
 impl Probes {
@@ -164,7 +158,7 @@ impl Probes {
         }
         self.rows.push('\n');
     }
-    fn write(&self, out: &Path) -> Result<(), OutputError> {
+    pub(super) fn write(&self, out: &Path) -> Result<(), OutputError> {
         if self.names.is_empty() {
             return Ok(());
         }
@@ -224,6 +218,7 @@ pub(super) fn run_frozen(
             &mut pvd,
             &mut frames,
             &surf,
+            &surf.x,
             &electro_fields(&tissue),
             0.0,
         )?;
@@ -253,6 +248,7 @@ pub(super) fn run_frozen(
                 &mut pvd,
                 &mut frames,
                 &surf,
+                &surf.x,
                 &electro_fields(&tissue),
                 units::to_seconds(t),
             )?;
@@ -292,69 +288,14 @@ pub(super) fn run_frozen(
             &mut pvd,
             &mut frames,
             &surf,
+            &surf.x,
             &fields,
             units::to_seconds(tissue.t),
         )?;
     }
     probes.write(out)?;
     let tables = FieldTables::new(&fields, &area, &surf.region, &surf.region_names);
-    let mut probe_summary = BTreeMap::new();
-    for (name, k) in &probes.names {
-        let (i, j) = g.ij(*k);
-        let activation_s = tissue
-            .layers
-            .iter()
-            .map(|l| {
-                (
-                    l.name.clone(),
-                    if l.act[*k].is_nan() {
-                        None
-                    } else {
-                        Some(units::to_seconds(l.act[*k]))
-                    },
-                )
-            })
-            .collect();
-        probe_summary.insert(
-            name.clone(),
-            ProbeSummary {
-                node: [i, j],
-                region: surf.region_names[surf.region[*k] as usize].clone(),
-                activation_s,
-            },
-        );
-    }
-    let electro = ElectroSummary {
-        model: tissue
-            .layers
-            .first()
-            .map(|l| l.model.name().to_string())
-            .unwrap_or_default(),
-        dt_ms: tissue.dt,
-        substeps: tissue
-            .layers
-            .iter()
-            .zip(&tissue.n_sub)
-            .map(|(l, n)| (l.name.clone(), *n))
-            .collect(),
-        propagation_limit_ms: tissue
-            .layers
-            .iter()
-            .map(|l| (l.name.clone(), l.propagation_dt_limit()))
-            .collect(),
-        activation_threshold: tissue.threshold,
-        activated_fraction: tissue
-            .layers
-            .iter()
-            .map(|l| {
-                (
-                    l.name.clone(),
-                    l.act.iter().filter(|a| !a.is_nan()).count() as f64 / g.nodes() as f64,
-                )
-            })
-            .collect(),
-        probes: probe_summary,
-    };
+    let electro = electro_summary(&tissue, &probes.names, &surf);
     let mut units_map = BTreeMap::new();
     for (k, u) in [
         ("t_end", "s"),
@@ -402,6 +343,7 @@ pub(super) fn run_frozen(
         fields: tables.fields.clone(),
         regions: tables.regions.clone(),
         electro: Some(electro),
+        coupling: None,
     };
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write_atomic(&out.join("summary.json"), json.as_bytes())?;
@@ -420,6 +362,73 @@ pub(super) fn run_frozen(
         fields,
         out: out.to_path_buf(),
     })
+}
+
+/// The electrical facts of a run for `summary.json`: steps, limits, activated fractions and
+/// the probes' activation times.
+pub(super) fn electro_summary(
+    tissue: &Tissue<Cell>,
+    names: &[(String, usize)],
+    surf: &ReferenceSurface,
+) -> ElectroSummary {
+    let g = surf.grid;
+    let mut probe_summary = BTreeMap::new();
+    for (name, k) in names {
+        let (i, j) = g.ij(*k);
+        let activation_s = tissue
+            .layers
+            .iter()
+            .map(|l| {
+                (
+                    l.name.clone(),
+                    if l.act[*k].is_nan() {
+                        None
+                    } else {
+                        Some(units::to_seconds(l.act[*k]))
+                    },
+                )
+            })
+            .collect();
+        probe_summary.insert(
+            name.clone(),
+            ProbeSummary {
+                node: [i, j],
+                region: surf.region_names[surf.region[*k] as usize].clone(),
+                activation_s,
+            },
+        );
+    }
+    ElectroSummary {
+        model: tissue
+            .layers
+            .first()
+            .map(|l| l.model.name().to_string())
+            .unwrap_or_default(),
+        dt_ms: tissue.dt,
+        substeps: tissue
+            .layers
+            .iter()
+            .zip(&tissue.n_sub)
+            .map(|(l, n)| (l.name.clone(), *n))
+            .collect(),
+        propagation_limit_ms: tissue
+            .layers
+            .iter()
+            .map(|l| (l.name.clone(), l.propagation_dt_limit()))
+            .collect(),
+        activation_threshold: tissue.threshold,
+        activated_fraction: tissue
+            .layers
+            .iter()
+            .map(|l| {
+                (
+                    l.name.clone(),
+                    l.act.iter().filter(|a| !a.is_nan()).count() as f64 / g.nodes() as f64,
+                )
+            })
+            .collect(),
+        probes: probe_summary,
+    }
 }
 
 /// Run a single cell (`gastrosim cell`): writes `cell.toml`, `cell.csv` (every state

@@ -10,7 +10,9 @@ use crate::simulation::{Mode, SimError, Simulation, Stability};
 use crate::units;
 use crate::vec3::{sub, V3};
 
+mod coupled;
 mod electro;
+pub use coupled::{setup_coupled, CoupledSetup, CouplingSummary, SetupFailure};
 pub use electro::{run_cell, ElectroSummary, ProbeSummary};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -65,13 +67,23 @@ pub enum RunError {
     /// The electrical run started and failed (exit code 1); `summary.json` says `failed`.
     #[error("run failed: {0}")]
     Electro(crate::electro::tissue::TissueError),
+    /// The coupled run started and failed (exit code 1); `summary.json` says `failed`.
+    #[error("run failed: {0}")]
+    Coupling(crate::coupling::CouplingError),
+    /// The run stopped before its stop rule was met (exit code 1); `summary.json` says
+    /// `incomplete`.
+    #[error("run incomplete: {0}")]
+    Incomplete(String),
 }
 
 impl RunError {
     /// Process exit code: 2 for bad input, 1 for a run that failed after starting.
     pub fn exit_code(&self) -> i32 {
         match self {
-            RunError::Failed(_) | RunError::Electro(_) => 1,
+            RunError::Failed(_)
+            | RunError::Electro(_)
+            | RunError::Coupling(_)
+            | RunError::Incomplete(_) => 1,
             _ => 2,
         }
     }
@@ -135,7 +147,24 @@ pub struct Summary {
     /// The electrical model's facts (absent without `[electro]`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub electro: Option<electro::ElectroSummary>,
+    /// The coupled model's facts (electromechanical runs only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coupling: Option<coupled::CouplingSummary>,
 }
+
+/// Units of the scalar entries of [`Summary`].
+pub(crate) const SUMMARY_UNITS: &[(&str, &str)] = &[
+    ("t_end", "s"),
+    ("wall_s", "s"),
+    ("node_steps_per_s", "1/s"),
+    ("pressure_kpa", "kPa"),
+    ("volume_ml", "mL"),
+    ("reference_volume_ml", "mL"),
+    ("wrinkled_fraction", "1"),
+    ("equilibrium_residual", "1"),
+    ("dt_s", "s"),
+    ("stability_dt_s", "s"),
+];
 
 /// Everything a finished run hands back.
 #[derive(Debug)]
@@ -295,7 +324,7 @@ pub fn setup(scn: &Scenario) -> Result<(Scenario, ReferenceSurface, Simulation),
     let surf = resolved.reference_surface()?;
     let mem = resolved.membrane(&surf);
     let mode = match resolved.time.mode {
-        TimeMode::Relax => Mode::Relax,
+        TimeMode::Relax | TimeMode::Electromechanical => Mode::Relax,
         TimeMode::Dynamic => Mode::Dynamic,
         TimeMode::Frozen => return Err(RunError::Scenario(crate::scenario::invalid(
             "time.mode",
@@ -320,8 +349,10 @@ pub fn setup(scn: &Scenario) -> Result<(Scenario, ReferenceSurface, Simulation),
 /// Run a scenario and write its outputs into `out`.
 pub fn run(scn: &Scenario, out: &Path, obs: &mut dyn Observer) -> Result<RunOutcome, RunError> {
     prepare_output_dir(out)?;
-    if scn.time.mode == TimeMode::Frozen {
-        return electro::run_frozen(scn, out, obs);
+    match scn.time.mode {
+        TimeMode::Frozen => return electro::run_frozen(scn, out, obs),
+        TimeMode::Electromechanical => return coupled::run_electromechanical(scn, out, obs),
+        _ => {}
     }
     run_mechanics(scn, out, obs)
 }
@@ -453,18 +484,7 @@ fn run_mechanics(
     );
     let stab: Stability = sim.stability;
     let mut units_map = std::collections::BTreeMap::new();
-    for (k, u) in [
-        ("t_end", "s"),
-        ("wall_s", "s"),
-        ("node_steps_per_s", "1/s"),
-        ("pressure_kpa", "kPa"),
-        ("volume_ml", "mL"),
-        ("reference_volume_ml", "mL"),
-        ("wrinkled_fraction", "1"),
-        ("equilibrium_residual", "1"),
-        ("dt_s", "s"),
-        ("stability_dt_s", "s"),
-    ] {
+    for &(k, u) in SUMMARY_UNITS {
         units_map.insert(k.to_string(), u.to_string());
     }
     for (k, u) in &tables.units {
@@ -490,6 +510,7 @@ fn run_mechanics(
         fields: tables.fields.clone(),
         regions: tables.regions.clone(),
         electro: None,
+        coupling: None,
     };
     let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
     write_atomic(&out.join("summary.json"), json.as_bytes())?;

@@ -118,6 +118,13 @@ pub struct ElectroSpec {
     pub dt_ms: f64,
     /// Fraction of the explicit propagation limit used by each sub-step, in (0, 1].
     pub propagation_safety: f64,
+    /// Electromechanical runs: re-assemble the propagation operators on the deformed surface
+    /// after every mechanics step (the paper's `g/λ` feedback).
+    pub stretch_feedback: bool,
+    /// Interval between re-assemblies of the propagation operators on the deformed surface
+    /// (ms; rounded to whole mechanics steps). The surface moves by far less than a grid
+    /// spacing in a millisecond.
+    pub feedback_interval_ms: f64,
     /// Activation threshold (mV, absolute); default: rest + `activation_rise_mv`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub activation_threshold_mv: Option<f64>,
@@ -143,6 +150,8 @@ impl Default for ElectroSpec {
             layers: vec![LayerName::Circular, LayerName::Longitudinal],
             dt_ms: 0.05,
             propagation_safety: 0.8,
+            stretch_feedback: true,
+            feedback_interval_ms: 1.0,
             activation_threshold_mv: None,
             activation_rise_mv: 10.0,
             circular: LayerSpec::isotropic(2e-4),
@@ -224,6 +233,13 @@ pub struct ProbeSpec {
 impl Scenario {
     pub(super) fn validate_electro(&self) -> Result<(), ScenarioError> {
         let Some(e) = &self.electro else {
+            if self.time.mode == TimeMode::Electromechanical {
+                return Err(invalid(
+                    "time.mode",
+                    "electromechanical",
+                    "needs an [electro] section (the coupled model drives the mechanics by the electrical activity)".into(),
+                ));
+            }
             if !self.pacemakers.is_empty() {
                 return Err(invalid(
                     "pacemaker",
@@ -233,14 +249,31 @@ impl Scenario {
             }
             return Ok(());
         };
-        if self.time.mode != TimeMode::Frozen {
+        if !matches!(
+            self.time.mode,
+            TimeMode::Frozen | TimeMode::Electromechanical
+        ) {
             return Err(invalid(
                 "time.mode",
                 format!("{:?}", self.time.mode).to_lowercase(),
-                "an [electro] section runs on the frozen reference surface for now: use time.mode = \"frozen\" (the coupled electromechanical model is not implemented yet)".into(),
+                "an [electro] section needs time.mode = \"frozen\" (reference surface) or \"electromechanical\" (coupled)".into(),
             ));
         }
+        if self.time.mode == TimeMode::Electromechanical && e.model != CellKind::SmoothMuscle {
+            return Err(invalid(
+                "electro.model",
+                format!("{:?}", e.model).to_lowercase(),
+                "the coupled model needs a cell model with calcium: \"smooth-muscle\"".into(),
+            ));
+        }
+        if let Err(m) = self.active.validate() {
+            // "key = value: allowed" → the same with the table name.
+            let (kv, allowed) = m.split_once(": ").unwrap_or((m.as_str(), ""));
+            let (k, v) = kv.split_once(" = ").unwrap_or((kv, ""));
+            return Err(invalid(&format!("active.{k}"), v, allowed.to_string()));
+        }
         finite_gt("electro.dt_ms", e.dt_ms, 0.0)?;
+        finite_gt("electro.feedback_interval_ms", e.feedback_interval_ms, 0.0)?;
         if !(e.propagation_safety > 0.0 && e.propagation_safety <= 1.0) {
             return Err(invalid(
                 "electro.propagation_safety",

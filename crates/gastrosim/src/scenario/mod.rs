@@ -103,6 +103,9 @@ pub struct Scenario {
     /// Electrical activity (absent: mechanics only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub electro: Option<ElectroSpec>,
+    /// Active force law (eq 7) of the coupled model.
+    #[serde(default)]
+    pub active: crate::mechanics::ActiveLaw,
     /// Pacemakers (`[[pacemaker]]` tables).
     #[serde(default, rename = "pacemaker", skip_serializing_if = "Vec::is_empty")]
     pub pacemakers: Vec<PacemakerSpec>,
@@ -333,6 +336,10 @@ pub enum TimeMode {
     Dynamic,
     /// No mechanics: the surface stays at its reference shape (electrical runs).
     Frozen,
+    /// The coupled model (paper §5.2): inflation to static equilibrium (as `relax`), then
+    /// the electrical activity and the mechanics together for `t_end_s`, with the viscous
+    /// term implicit.
+    Electromechanical,
 }
 
 /// `[time]`.
@@ -342,14 +349,20 @@ pub struct TimeSpec {
     /// `relax` or `dynamic`.
     pub mode: TimeMode,
     /// Time step (s); omit for automatic (a fraction `safety` of the measured stability
-    /// limit, re-measured during the run).
+    /// limit, re-measured during the run). In `electromechanical` mode: the mechanics step,
+    /// rounded down to a multiple of `electro.dt_ms` (the inflation always uses the
+    /// automatic step).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dt_s: Option<f64>,
     /// Fraction of the stability limit used by the automatic step, in (0, 1].
     pub safety: f64,
-    /// End time (s): the end of a dynamic run, the time limit of a relaxation.
+    /// Electromechanical runs: fraction of the measured elastic limit used by the mechanics
+    /// step of the coupled phase, in (0, 1] (the viscous damping is implicit there).
+    pub coupled_safety: f64,
+    /// End time (s): the end of a dynamic run, the time limit of a relaxation, the duration
+    /// of the coupled phase of an electromechanical run.
     pub t_end_s: f64,
-    /// Step limit (relaxation).
+    /// Step limit (relaxation, and the inflation of an electromechanical run).
     pub max_steps: u64,
     /// Relaxation stops when ‖net force‖ / ‖pressure force‖ on the free nodes is below this.
     pub tolerance: f64,
@@ -361,6 +374,7 @@ impl Default for TimeSpec {
             mode: TimeMode::Relax,
             dt_s: None,
             safety: 0.5,
+            coupled_safety: 0.8,
             t_end_s: 60.0,
             max_steps: 2_000_000,
             tolerance: 1e-6,
@@ -401,6 +415,11 @@ impl Default for OutputSpec {
 /// Built-in scenarios: `(name, one-line description, file text)`.
 pub const BUILTINS: &[(&str, &str, &str)] = &[
     (
+        "electromechanical",
+        "Paper §5.2: inflation, then two pacemakers (n = 5) driving the coupled model for 6 s",
+        include_str!("../../../../scenarios/electromechanical.toml"),
+    ),
+    (
         "inflation",
         "Paper §5.1: the stomach inflated to static equilibrium",
         include_str!("../../../../scenarios/inflation.toml"),
@@ -423,7 +442,7 @@ pub const BUILTINS: &[(&str, &str, &str)] = &[
 ];
 
 /// The scenario run by `gastrosim run` without arguments.
-pub const DEFAULT_SCENARIO: &str = "inflation";
+pub const DEFAULT_SCENARIO: &str = "electromechanical";
 
 /// One line from a toml error: "line N: `the offending line`: message".
 fn describe_toml_error(e: &toml::de::Error, text: &str) -> String {
@@ -572,6 +591,13 @@ impl Scenario {
         }
         if !(t.safety > 0.0 && t.safety <= 1.0) {
             return Err(invalid("time.safety", t.safety, "must be in (0, 1]".into()));
+        }
+        if !(t.coupled_safety > 0.0 && t.coupled_safety <= 1.0) {
+            return Err(invalid(
+                "time.coupled_safety",
+                t.coupled_safety,
+                "must be in (0, 1]".into(),
+            ));
         }
         finite_gt("time.t_end_s", t.t_end_s, 0.0)?;
         if t.max_steps == 0 {
