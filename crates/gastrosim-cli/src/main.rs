@@ -4,6 +4,8 @@
 //! gastrosim run [FILE.toml | --scenario NAME] [--out DIR] [--set key.path=value]...
 //! gastrosim check FILE.toml [--set key.path=value]...
 //! gastrosim scenarios
+//! gastrosim cell [--model NAME] [--set key=value]...
+//! gastrosim verify [--only SUBSTRING]
 //! ```
 //! Exit codes: 0 success, 1 a run that failed after starting, 2 bad input.
 
@@ -67,6 +69,13 @@ enum Cmd {
         /// Override a value, e.g. `--set stimulus.amplitude=40` or `--set smooth_muscle.g_na=12`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+    },
+    /// Run every quick verification case (mechanics, electrophysiology, coupling) and print
+    /// a table; exits with 1 if any check fails.
+    Verify {
+        /// Run only the cases whose name contains this text (e.g. `coupling`).
+        #[arg(long)]
+        only: Option<String>,
     },
 }
 
@@ -266,6 +275,52 @@ fn run_cmd(
     }
 }
 
+fn verify_cmd(only: Option<&str>) -> Result<(), Failure> {
+    use gastrosim::verify::{run_cases, CASES};
+    if let Some(f) = only {
+        if !CASES.iter().any(|c| c.name.contains(f)) {
+            let names: Vec<&str> = CASES.iter().map(|c| c.name).collect();
+            return Err(Failure {
+                code: 2,
+                msg: format!("--only {f}: matches no case (cases: {})", names.join(", ")),
+            });
+        }
+    }
+    let start = std::time::Instant::now();
+    let checks = run_cases(only);
+    println!(
+        "{:<30} {:<52} {:>13} {:>13} {:>10} {:>10}  pass",
+        "case", "quantity", "expected", "obtained", "error", "tolerance"
+    );
+    for c in &checks {
+        println!(
+            "{:<30} {:<52} {:>13.6e} {:>13.6e} {:>10.2e} {:>10.2e}{} {}",
+            c.case,
+            c.quantity,
+            c.expected,
+            c.obtained,
+            c.error,
+            c.tolerance,
+            if c.relative { "r" } else { " " },
+            if c.pass { "yes" } else { "NO" }
+        );
+    }
+    let failed = checks.iter().filter(|c| !c.pass).count();
+    println!(
+        "{} checks, {} failed, {:.1} s (tolerance r = relative)",
+        checks.len(),
+        failed,
+        start.elapsed().as_secs_f64()
+    );
+    if failed > 0 {
+        return Err(Failure {
+            code: 1,
+            msg: format!("verification failed: {failed} of {} checks", checks.len()),
+        });
+    }
+    Ok(())
+}
+
 fn cell_cmd(model: &str, out: &std::path::Path, set: &[String]) -> Result<(), Failure> {
     let bad = |msg: String| Failure { code: 2, msg };
     let kind: gastrosim::scenario::CellKind =
@@ -326,6 +381,7 @@ fn main() {
             Ok(())
         }),
         Cmd::Cell { model, out, set } => cell_cmd(&model, &out, &set),
+        Cmd::Verify { only } => verify_cmd(only.as_deref()),
         Cmd::Scenarios => {
             for (name, desc, _) in BUILTINS {
                 println!("{name:<14} {desc}");

@@ -400,3 +400,29 @@ fn electromechanical_run_writes_coupled_outputs() {
     assert!(out.join("maps/inflated/T_c.png").is_file());
     assert!(out.join("maps/t_0.020s/phi_c.png").is_file());
 }
+
+#[test]
+fn verify_prints_a_table_and_rejects_an_unknown_case() {
+    let o = run(&["verify", "--only", "mechanics/cylinder-volume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = String::from_utf8_lossy(&o.stdout);
+    let header = s.lines().next().unwrap();
+    for col in [
+        "case",
+        "quantity",
+        "expected",
+        "obtained",
+        "error",
+        "tolerance",
+        "pass",
+    ] {
+        assert!(header.contains(col), "{header}");
+    }
+    assert!(
+        s.contains("mechanics/cylinder-volume") && s.contains("1 checks, 0 failed"),
+        "{s}"
+    );
+    let o = run(&["verify", "--only", "no-such-case"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(error_line(&o).contains("matches no case"), "{}", stderr(&o));
+}

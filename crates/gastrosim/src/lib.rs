@@ -25,3 +25,4 @@ pub mod simulation;
 pub mod surface;
 pub mod units;
 pub mod vec3;
+pub mod verify;

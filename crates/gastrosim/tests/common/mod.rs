@@ -101,16 +101,5 @@ pub fn orders(errors: &[f64]) -> Vec<f64> {
     errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect()
 }
 
-/// Analytic mid-length state `[λ_c, λ_l]` of a closed-end tube of radius 1 cm at pressure `p`
-/// (mN/cm²) with a uniform circumferential active force `ta` (mN/cm):
-/// `(T_c + T^a)/λ_l = p R λ_c` and `T_l/λ_c = p R λ_c / 2`.
-pub fn closed_tube_state(law: &gastrosim::mechanics::Law, p: f64, ta: f64) -> [f64; 2] {
-    use gastrosim::mechanics::MembraneLaw;
-    newton2(
-        |x| {
-            let (tc, tl) = law.fibre_tensions(x[0], x[1]);
-            [(tc + ta) / x[1] - p * x[0], tl / x[0] - 0.5 * p * x[0]]
-        },
-        [1.1, 1.1],
-    )
-}
+#[allow(unused_imports)]
+pub use gastrosim::verify::closed_tube_state;

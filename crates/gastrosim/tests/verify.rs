@@ -1,0 +1,29 @@
+//! The quick verification cases of `gastrosim verify` (library `gastrosim::verify`), run
+//! as a test: every check must pass.
+
+#[test]
+fn every_quick_verification_case_passes() {
+    let checks = gastrosim::verify::run_cases(None);
+    for c in &checks {
+        println!(
+            "{:<30} {:<55} expected {:>13.6e} obtained {:>13.6e} error {:.2e} (tol {:.2e}) {}",
+            c.case,
+            c.quantity,
+            c.expected,
+            c.obtained,
+            c.error,
+            c.tolerance,
+            if c.pass { "pass" } else { "FAIL" }
+        );
+    }
+    // Every case contributes at least one check.
+    for case in gastrosim::verify::CASES {
+        assert!(
+            checks.iter().any(|c| c.case == case.name),
+            "case {} produced no check",
+            case.name
+        );
+    }
+    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).collect();
+    assert!(failed.is_empty(), "failed checks: {failed:#?}");
+}
