@@ -356,6 +356,8 @@ fn electromechanical_run_writes_coupled_outputs() {
         "output.every_s=0.02",
         "--set",
         "output.maps_at_s=[0.02]",
+        "--set",
+        "output.animation_every_s=0.01",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -399,6 +401,23 @@ fn electromechanical_run_writes_coupled_outputs() {
     }
     assert!(out.join("maps/inflated/T_c.png").is_file());
     assert!(out.join("maps/t_0.020s/phi_c.png").is_file());
+    for f in [
+        "fig1_lambda_l_3d.png",
+        "fig1_lambda_c_map.png",
+        "fig1_T_c_3d.png",
+        "fig1_T_l_map.png",
+        "fig2_phi_c_t0.02s_3d.png",
+        "fig2_phi_l_t0.02s_map.png",
+        "probes.png",
+        "animation.gif",
+    ] {
+        assert!(out.join("figures").join(f).is_file(), "figures/{f} missing");
+    }
+    // The animation has one frame at t = 0 and one per output.animation_every_s (0.01 s).
+    let gif = std::fs::read(out.join("figures/animation.gif")).unwrap();
+    assert!(gif.starts_with(b"GIF89a"));
+    let frames = gif.windows(2).filter(|w| w == &[0x21, 0xF9]).count();
+    assert!(frames >= 5, "animation frames: {frames}");
 }
 
 #[test]

@@ -179,7 +179,9 @@ fn scenario(text: &str, overrides: &[&str]) -> Result<Scenario, String> {
     Scenario::from_toml(text, Some("verify"), &o).map_err(|e| e.to_string())
 }
 
-const TUBE: &str = r#"
+/// The test tube: R = 1 cm, 12 cm, 32 × 61, paper law, constant 0.1 kPa ramped over 0.1 s,
+/// relaxation to a residual of 1e-9.
+pub const TUBE: &str = r#"
 name = "verify-tube"
 [geometry]
 kind = "cylinder"

@@ -1,5 +1,6 @@
 //! Writers: they only read state. VTK XML frames and collections, PNG maps, the run summary.
 
+pub mod figures;
 pub mod maps;
 pub mod summary;
 pub mod vtk;

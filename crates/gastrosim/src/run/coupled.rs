@@ -81,7 +81,18 @@ fn all_fields(
 /// Probe traces of the coupled run: per layer φ, Ca²⁺, T^a, and λ_c, λ_l, T_c, T_l.
 struct CoupledProbes {
     inner: Probes,
+    traces: crate::output::figures::Traces,
 }
+
+const TRACE_LABELS: [&str; 7] = [
+    "φ_c (mV)",
+    "φ_l (mV)",
+    "[Ca²⁺]_c (µM)",
+    "T^a_c (mN/cm)",
+    "T^a_l (mN/cm)",
+    "λ_c (1)",
+    "T_c (mN/cm)",
+];
 
 impl CoupledProbes {
     fn new(names: Vec<(String, usize)>) -> Self {
@@ -97,12 +108,17 @@ impl CoupledProbes {
             ));
         }
         header.push('\n');
+        let traces = crate::output::figures::Traces::new(
+            names.iter().map(|n| n.0.clone()).collect(),
+            &TRACE_LABELS,
+        );
         Self {
             inner: Probes {
                 names,
                 header,
                 rows: String::new(),
             },
+            traces,
         }
     }
     fn sample(&mut self, em: &Electromechanics) {
@@ -114,6 +130,27 @@ impl CoupledProbes {
         let rows = &mut self.inner.rows;
         let _ = write!(rows, "{:.6}", units::to_seconds(em.t()));
         let ta = em.active_forces();
+        self.traces.t.push(units::to_seconds(em.t()));
+        let layer = |name: &str| em.tissue.layers.iter().find(|l| l.name == name);
+        for (p, (_, k)) in self.inner.names.iter().enumerate() {
+            let phi = |name: &str| layer(name).map_or(f64::NAN, |l| l.phi[*k]);
+            let ca_c = layer("circular").map_or(f64::NAN, |l| {
+                l.variable_index("ca")
+                    .map_or(f64::NAN, |v| l.state_at(v, *k))
+            });
+            let vals = [
+                phi("circular"),
+                phi("longitudinal"),
+                ca_c,
+                ta[*k][0],
+                ta[*k][1],
+                nf.lambda_c[*k],
+                nf.t_nom_c[*k],
+            ];
+            for (q, v) in vals.iter().enumerate() {
+                self.traces.quantities[q].1[p].push(*v);
+            }
+        }
         for (_, k) in &self.inner.names {
             for (slot, name) in ["circular", "longitudinal"].iter().enumerate() {
                 match em.tissue.layers.iter().find(|l| l.name == *name) {
@@ -147,6 +184,13 @@ fn regions_time_header() -> String {
 }
 
 fn regions_time_rows(t_s: f64, t: &FieldTables, out: &mut String) {
+    for (f, s) in &t.fields {
+        let unit = t.units.get(f).map(String::as_str).unwrap_or("");
+        out.push_str(&format!(
+            "{t_s:.6},(all),{f},{unit},{:e},{:e},{:e}\n",
+            s.min, s.mean, s.max
+        ));
+    }
     for (r, m) in &t.regions {
         for (f, s) in m {
             let unit = t.units.get(f).map(String::as_str).unwrap_or("");
@@ -391,6 +435,32 @@ pub(super) fn run_electromechanical(
     if resolved.output.maps {
         write_maps(&out.join("maps").join("inflated"), &surf, &inflated_fields)?;
     }
+    let figures = resolved.output.figures;
+    let fig_dir = out.join("figures");
+    if figures {
+        for name in ["lambda_l", "lambda_c", "T_l", "T_c"] {
+            if let Some(f) = inflated_fields.iter().find(|f| f.name == name) {
+                let title = format!(
+                    "Fig. 1 analogue: {} of the inflated stomach [{}]",
+                    f.title, f.name
+                );
+                crate::output::figures::field_figures(
+                    &fig_dir,
+                    &format!("fig1_{name}"),
+                    &title,
+                    &surf,
+                    &em.sim.x,
+                    f,
+                    None,
+                )?;
+            }
+        }
+    }
+    let mut animation = crate::output::figures::Animation::new(&[
+        ("phi_c", "φ_c (mV)"),
+        ("phi_l", "φ_l (mV)"),
+        ("T_c", "T_c (mN/cm)"),
+    ]);
     let mut last = Instant::now();
     let mech_limit = em.sim.stability.dt_max;
     obs.note(&format!(
@@ -450,6 +520,11 @@ pub(super) fn run_electromechanical(
     let probe_every = resolved.output.probe_every_ms;
     let mut next_probe = probe_every;
     let mut next_frame = every.unwrap_or(f64::INFINITY);
+    let anim_every = resolved.output.animation_every_s * units::SECOND;
+    let mut next_anim = anim_every;
+    if figures {
+        animation.push(0.0, &all_fields(&em, &surf).0);
+    }
     let coupled_start = Instant::now();
     let mut failure: Option<CouplingError> = None;
     while em.t() < t_end - 1e-9 * t_end.max(1.0) {
@@ -467,11 +542,32 @@ pub(super) fn run_electromechanical(
             probes.inner.write(out)?;
             next_frame += every.unwrap_or(f64::INFINITY);
         }
+        if figures && t >= next_anim - 1e-9 {
+            animation.push(units::to_seconds(t), &all_fields(&em, &surf).0);
+            next_anim += anim_every;
+        }
         while next_map < maps_at.len() && t >= maps_at[next_map] - 1e-9 {
-            let dir = out
-                .join("maps")
-                .join(format!("t_{:.3}s", units::to_seconds(maps_at[next_map])));
-            write_maps(&dir, &surf, &all_fields(&em, &surf).0)?;
+            let ts = units::to_seconds(maps_at[next_map]);
+            let dir = out.join("maps").join(format!("t_{ts:.3}s"));
+            let fields = all_fields(&em, &surf).0;
+            write_maps(&dir, &surf, &fields)?;
+            if figures {
+                for name in ["phi_l", "phi_c"] {
+                    if let Some(f) = fields.iter().find(|f| f.name == name) {
+                        let title =
+                            format!("Fig. 2 analogue: {} at t = {ts} s [{}]", f.title, f.name);
+                        crate::output::figures::field_figures(
+                            &fig_dir,
+                            &format!("fig2_{name}_t{ts}s"),
+                            &title,
+                            &surf,
+                            &em.sim.x,
+                            f,
+                            None,
+                        )?;
+                    }
+                }
+            }
             next_map += 1;
         }
         if last.elapsed().as_secs_f64() > 0.25 {
@@ -494,6 +590,16 @@ pub(super) fn run_electromechanical(
         emit(&em, &mut pvd, &mut frames, &mut envelope, &mut regions_time)?;
     }
     probes.inner.write(out)?;
+    if figures {
+        probes
+            .traces
+            .write(&fig_dir.join("probes.png"), "Probe traces (coupled phase)")?;
+        animation.write(
+            &fig_dir.join("animation.gif"),
+            "φ_c, φ_l and T_c on the open surface",
+            &surf,
+        )?;
+    }
     let (fields, nf) = if finite {
         all_fields(&em, &surf)
     } else {

@@ -398,6 +398,11 @@ pub struct OutputSpec {
     pub maps_at_s: Vec<f64>,
     /// Sampling interval of `probes.csv` (ms).
     pub probe_every_ms: f64,
+    /// Electromechanical runs: write `figures/` (Fig. 1 and Fig. 2 analogues as 3D views and
+    /// envelopes, probe traces, an animation of the output frames).
+    pub figures: bool,
+    /// Electromechanical runs: interval between the frames of `figures/animation.gif` (s).
+    pub animation_every_s: f64,
 }
 
 impl Default for OutputSpec {
@@ -408,6 +413,8 @@ impl Default for OutputSpec {
             maps: true,
             maps_at_s: Vec::new(),
             probe_every_ms: 1.0,
+            figures: true,
+            animation_every_s: 0.04,
         }
     }
 }
@@ -600,6 +607,11 @@ impl Scenario {
             ));
         }
         finite_gt("time.t_end_s", t.t_end_s, 0.0)?;
+        finite_gt(
+            "output.animation_every_s",
+            self.output.animation_every_s,
+            0.0,
+        )?;
         if t.max_steps == 0 {
             return Err(invalid("time.max_steps", 0, "must be ≥ 1".into()));
         }

@@ -2,49 +2,19 @@
 #![allow(dead_code)]
 
 use gastrosim::geometry::ReferenceSurface;
-use gastrosim::run::setup;
 use gastrosim::scenario::Scenario;
 use gastrosim::simulation::Simulation;
 
 /// A cylinder scenario (paper law unless overridden) with the given overrides.
 pub fn cylinder(overrides: &[&str]) -> Scenario {
-    let base = r#"
-name = "test-cylinder"
-[geometry]
-kind = "cylinder"
-radius_cm = 1.0
-length_cm = 12.0
-[grid]
-around = 32
-along = 61
-[pressure]
-law = "constant"
-p_kpa = 0.1
-ramp_s = 0.1
-[time]
-mode = "relax"
-tolerance = 1e-9
-t_end_s = 100.0
-[output]
-vtk = false
-maps = false
-"#;
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scenario::from_toml(base, Some("test"), &o).expect("valid test scenario")
+    Scenario::from_toml(gastrosim::verify::TUBE, Some("test"), &o).expect("valid test scenario")
 }
 
 /// Relax a scenario to equilibrium (panics if it does not converge).
 pub fn relax(scn: &Scenario) -> (ReferenceSurface, Simulation) {
-    let (resolved, surf, mut sim) = setup(scn).expect("setup");
-    let tol = resolved.time.tolerance;
-    let ramp = sim.membrane.pressure.ramp;
-    for _ in 0..resolved.time.max_steps {
-        sim.step().expect("step");
-        if sim.steps % 10 == 0 && sim.t >= ramp && sim.update_residual() < tol {
-            return (surf, sim);
-        }
-    }
-    panic!("no equilibrium within max_steps: residual {}", sim.residual);
+    let sim = gastrosim::verify::relax(scn).expect("relaxation");
+    (scn.reference_surface().expect("surface"), sim)
 }
 
 /// Ring `j` means: radius (distance from the z axis), λ_c, λ_l, t_c, t_l, T_c, T_l.

@@ -1,0 +1,152 @@
+#!/usr/bin/env python3
+"""Measure, from the outputs of an electromechanical run, every number the paper reports in
+§5.1 and §5.2, and print the side-by-side table of docs/paper-comparison.md.
+
+    cargo run --release -- run --out results      # the default scenario
+    python3 scripts/paper_comparison.py results
+
+Standard library only. Reads summary.json, regions_time.csv and probes.csv. The inflated
+state of §5.1 is the t = 0 row of regions_time.csv (the start of the coupled phase).
+"""
+import csv
+import json
+import math
+import os
+import sys
+
+
+def load(out):
+    s = json.load(open(os.path.join(out, "summary.json")))
+    rows = {}
+    with open(os.path.join(out, "regions_time.csv")) as f:
+        for r in csv.DictReader(f):
+            t = round(float(r["t (s)"]), 6)
+            rows.setdefault(t, {}).setdefault(r["region"], {})[r["field"]] = (
+                float(r["min"]),
+                float(r["mean"]),
+                float(r["max"]),
+            )
+    probes = {}
+    with open(os.path.join(out, "probes.csv")) as f:
+        rd = csv.reader(f)
+        head = next(rd)
+        cols = [[] for _ in head]
+        for line in rd:
+            for c, v in enumerate(line):
+                cols[c].append(float(v) if v else math.nan)
+        probes = dict(zip(head, cols))
+    return s, rows, probes
+
+
+def regions_matching(stats, *words):
+    return {r: v for r, v in stats.items() if r != "(all)" and all(w in r for w in words)}
+
+
+def extreme(stats, field, which, *words):
+    """(value, region) of the max (which=2) or min (which=0) of `field` over the matching regions."""
+    best = None
+    for r, v in regions_matching(stats, *words).items():
+        if field in v:
+            x = v[field][which]
+            if best is None or (x > best[0] if which == 2 else x < best[0]):
+                best = (x, r)
+    return best if best else (math.nan, "-")
+
+
+def mean_of(stats, field, *words):
+    vals = [v[field][1] for v in regions_matching(stats, *words).values() if field in v]
+    return sum(vals) / len(vals) if vals else math.nan
+
+
+def nearest(rows, t):
+    return rows[min(rows, key=lambda k: abs(k - t))]
+
+
+def main(out):
+    s, rows, probes = load(out)
+    t0 = rows[min(rows)]
+    c = s.get("coupling") or {}
+    env = {
+        r: {f: (v["min"], v["mean"], v["max"]) for f, v in m.items()}
+        for r, m in c.get("regions_over_run", {}).items()
+    }
+    rest = t0["(all)"]["phi_c"][1]
+    lines = []
+
+    def row(section, quantity, paper, ours, where, note):
+        lines.append(f"| {section} | {quantity} | {paper} | {ours} | {where} | {note} |")
+
+    f = lambda x, n=3: "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{n}f}"
+
+    # §5.1
+    v, r = extreme(t0, "lambda_l", 2)
+    row("5.1", "max λ_l", "1.35 (cardio-fundal, greater curvature)", f(v), r, "")
+    v, r = extreme(t0, "lambda_l", 2, "fundus")
+    row("5.1", "max λ_l in the fundus", "1.35", f(v), r, "")
+    row("5.1", "fundus: mean λ_l, λ_c", "1.35, 1.04", f"{f(mean_of(t0, 'lambda_l', 'fundus'))}, {f(mean_of(t0, 'lambda_c', 'fundus'))}", "fundus-*", "")
+    row("5.1", "body, lesser curvature: mean λ_l, λ_c", "1.01, 1.24", f"{f(mean_of(t0, 'lambda_l', 'body-lesser'))}, {f(mean_of(t0, 'lambda_c', 'body-lesser'))}", "body-lesser-*", "")
+    row("5.1", "cardia: mean λ_l, λ_c", "1.01, 1.24", f"{f(mean_of(t0, 'lambda_l', 'cardia'))}, {f(mean_of(t0, 'lambda_c', 'cardia'))}", "cardia-*", "")
+    row("5.1", "antrum, greater curvature: mean λ_l, λ_c", "0.5, 1.16", f"{f(mean_of(t0, 'lambda_l', 'antrum-greater'))}, {f(mean_of(t0, 'lambda_c', 'antrum-greater'))}", "antrum-greater-*", "")
+    v, r = extreme(t0, "lambda_c", 0, "cardia")
+    v2, r2 = extreme(t0, "lambda_c", 0, "pylorus")
+    row("5.1", "min λ_c in cardia / pylorus (\"negative circumferential deformation\")", "< 1", f"{f(v)} / {f(v2)}", f"{r} / {r2}", "")
+    v, r = extreme(t0, "T_l", 2, "fundus")
+    v2, r2 = extreme(t0, "T_l", 2, "body")
+    row("5.1", "max T_l in fundus / body (mN/cm)", "9.3", f"{f(v, 1)} / {f(v2, 1)}", f"{r} / {r2}", "")
+    row("5.1", "mean T_c in fundus / body (mN/cm)", "14.5", f"{f(mean_of(t0, 'T_c', 'fundus'), 1)} / {f(mean_of(t0, 'T_c', 'body'), 1)}", "fundus-*, body-*", "")
+    v, r = extreme(t0, "T_c", 2)
+    row("5.1", "max T_c (mN/cm)", "34.7 (body, lesser curvature)", f(v, 1), r, "")
+    row("5.1", "antrum: mean T_l, T_c (mN/cm)", "4.1, 14.5", f"{f(mean_of(t0, 'T_l', 'antrum'), 1)}, {f(mean_of(t0, 'T_c', 'antrum'), 1)}", "antrum-*", "")
+    row("5.1", "pylorus: mean T_c, T_l (mN/cm)", "0, 3.0", f"{f(mean_of(t0, 'T_c', 'pylorus'), 1)}, {f(mean_of(t0, 'T_l', 'pylorus'), 1)}", "pylorus-*", "")
+    row("5.1", "cardia: mean T_c, T_l (mN/cm)", "0, 3.0", f"{f(mean_of(t0, 'T_c', 'cardia'), 1)}, {f(mean_of(t0, 'T_l', 'cardia'), 1)}", "cardia-*", "")
+    wr = {r: v["wrinkled"][1] for r, v in t0.items() if r != "(all)" and "wrinkled" in v}
+    top = sorted(wr.items(), key=lambda kv: -kv[1])[:3]
+    row("5.1", "most wrinkled regions (area fraction)", "cardia, pylorus", ", ".join(f"{r} {v:.2f}" for r, v in top), "", "")
+
+    # §5.2
+    pm = probes.get("pacemaker.phi_c (mV)")
+    if pm:
+        row("5.2", "depolarisation at the pacemaker, φ_c max − rest (mV)", "65–70", f(max(pm) - rest, 1), "pacemaker probe", "")
+    act = s.get("electro", {}).get("activated_fraction", {})
+    row("5.2", "activated area fraction, circular / longitudinal (end of run)", "≈ 0.5 by 0.8 s (circular); a narrow anterior zone (longitudinal)", f"{act.get('circular', math.nan):.4f} / {act.get('longitudinal', math.nan):.4f}", "whole surface", "")
+    v, r = extreme(env, "phi_l", 2, "pylorus")
+    row("5.2", "max φ_l − rest in the pylorus over the run (mV)", "25.2", f(v - rest, 2), r, "")
+    v, r = extreme(env, "phi_c", 2, "cardia")
+    v2, r2 = extreme(env, "phi_c", 2, "pylorus")
+    row("5.2", "max φ_c − rest in cardia / pylorus (mV)", "63.3", f"{f(v - rest, 2)} / {f(v2 - rest, 2)}", f"{r} / {r2}", "")
+    t56 = nearest(rows, 5.6)
+    row("5.2", "surface mean φ_l − rest, φ_c − rest at 5.6 s (mV)", "3.7, 7.5", f"{f(t56['(all)']['phi_l'][1] - rest, 3)}, {f(t56['(all)']['phi_c'][1] - rest, 3)}", "(all)", "")
+    for layer, paper_fb, paper_ca in [("Ta_l", "6.1", "3.0–3.6"), ("Ta_c", "7.4", "3.7–4.4")]:
+        v, r = extreme(env, layer, 2, "fundus")
+        v2, r2 = extreme(env, layer, 2, "body")
+        row("5.2", f"max {layer} over the run in fundus / body (mN/cm)", paper_fb, f"{f(v, 2)} / {f(v2, 2)}", f"{r} / {r2}", "")
+        v, r = extreme(env, layer, 2, "cardia")
+        v2, r2 = extreme(env, layer, 2, "antrum")
+        row("5.2", f"max {layer} over the run in cardia / antrum (mN/cm)", paper_ca, f"{f(v, 2)} / {f(v2, 2)}", f"{r} / {r2}", "")
+    v, r = extreme(t56, "Ta_l", 2)
+    row("5.2", "max T^a_l at 5.6 s (mN/cm)", "7.9 (body)", f(v, 2), r, "")
+    v, r = extreme(t56, "Ta_c", 2)
+    row("5.2", "max T^a_c at 5.6 s (mN/cm)", "10.5 (body, lesser curvature)", f(v, 2), r, "")
+
+    # Qualitative claims (NOTES §6)
+    q = []
+    tc, tl = t0["(all)"]["T_c"][2], t0["(all)"]["T_l"][2]
+    q.append(f"| circular forces exceed longitudinal ones | max T_c = {tc:.1f} vs max T_l = {tl:.1f} mN/cm (inflated); surface means {t0['(all)']['T_c'][1]:.1f} vs {t0['(all)']['T_l'][1]:.1f} | {'holds' if tc > tl else 'does not hold'} |")
+    rank = sorted(((v["T_c"][2], r) for r, v in t0.items() if r != "(all)" and "T_c" in v), reverse=True)[:4]
+    q.append("| the lesser-curvature body and the cardia–fundus are the most stressed | largest max T_c: " + ", ".join(f"{r} {v:.1f}" for v, r in rank) + " | see the ranking |")
+    q.append(f"| the circular-layer wave spreads faster than the longitudinal one | activated fractions {act.get('circular', math.nan):.4f} (c) vs {act.get('longitudinal', math.nan):.4f} (l) | {'not testable: no spreading' if max(act.values() or [0]) < 0.01 else ('holds' if act.get('circular', 0) > act.get('longitudinal', 0) else 'does not hold')} |")
+    q.append("| compression / wrinkles in cardia and pylorus | most wrinkled: " + ", ".join(f"{r} {v:.2f}" for r, v in top) + " | see the list |")
+
+    print("| § | quantity | paper | gastrosim | region | note |")
+    print("|---|---|---|---|---|---|")
+    print("\n".join(lines))
+    print()
+    print("| claim | measured | verdict |")
+    print("|---|---|---|")
+    print("\n".join(q))
+    print()
+    print(f"run: {s['scenario']}, status {s['status']}, t = {s['t_end']} s, grid {s['grid']}, rest φ = {rest:.2f} mV")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "results")
