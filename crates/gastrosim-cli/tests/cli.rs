@@ -445,3 +445,59 @@ fn verify_prints_a_table_and_rejects_an_unknown_case() {
     assert_eq!(o.status.code(), Some(2));
     assert!(error_line(&o).contains("matches no case"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_coupled_run_that_goes_non_finite_fails_with_exit_1_and_says_where() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = write(
+        dir.path(),
+        "blow.toml",
+        r#"
+name = "blow"
+[geometry]
+kind = "cylinder"
+radius_cm = 1.0
+length_cm = 6.0
+[grid]
+around = 16
+along = 31
+[pressure]
+law = "adiabatic"
+p_kpa = 0.1
+ramp_s = 0.1
+[time]
+mode = "electromechanical"
+tolerance = 1e-8
+t_end_s = 0.01
+[electro]
+model = "smooth-muscle"
+layers = ["circular", "longitudinal"]
+dt_ms = 0.1
+[[pacemaker]]
+layer = "circular"
+at_deg_cm = [0.0, 3.0]
+radius_cm = 0.8
+amplitude_ua_per_cm2 = 1e300
+duration_ms = 5.0
+[output]
+vtk = false
+maps = false
+figures = false
+"#,
+    );
+    let out = dir.path().join("blow");
+    let o = run(&["run", &scn, "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let line = error_line(&o);
+    assert!(
+        line.contains("non-finite phi")
+            && line.contains("circular layer")
+            && line.contains("(i = ")
+            && line.contains("region 'middle'"),
+        "{line}"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "failed");
+    assert!(s["reason"].as_str().unwrap().contains("non-finite"));
+}

@@ -33,9 +33,14 @@ pub enum CouplingError {
     /// The mechanics failed.
     #[error(transparent)]
     Mechanics(#[from] SimError),
-    /// The electrophysiology failed.
-    #[error(transparent)]
-    Electro(#[from] TissueError),
+    /// The electrophysiology failed (with the region of the node).
+    #[error("{source} (region '{region}')")]
+    Electro {
+        /// The tissue's error.
+        source: TissueError,
+        /// Region of the node.
+        region: String,
+    },
     /// An active force went non-finite (a calcium value out of range).
     #[error("non-finite active force T^a_{layer} at t = {t_s:.6} s at node (i = {i}, j = {j}) in region '{region}': [Ca²⁺] = {ca} µM; reduce electro.dt_ms")]
     Active {
@@ -226,7 +231,14 @@ impl Electromechanics {
             }
         }
         for _ in 0..self.n_ep {
-            self.tissue.step()?;
+            if let Err(e) = self.tissue.step() {
+                let TissueError::NonFinite { i, j, .. } = &e;
+                let k = self.sim.membrane.grid.idx(*i, *j);
+                return Err(CouplingError::Electro {
+                    region: self.sim.region_name(k),
+                    source: e,
+                });
+            }
         }
         self.compute_active()?;
         self.sim.step_with_active(&self.ta)?;

@@ -102,3 +102,23 @@ fn coupled_run_is_identical_with_one_and_two_threads() {
     );
     assert!(a.1.iter().any(|&p| p > -60.0), "the pacemaker must fire");
 }
+
+#[test]
+fn length_tension_factor_scales_the_active_force_by_the_fibre_stretch() {
+    // λ_opt = 1 and width 0.4 on a tube inflated to λ_c ≈ 1.1: the factor
+    // 1 − ((λ − 1)/0.4)² lowers the active force, by the factor at the nodes' stretch.
+    let plain = run_coupled(&small_coupled(&["time.t_end_s=0.15"]).unwrap()).unwrap();
+    let lt = run_coupled(
+        &small_coupled(&[
+            "time.t_end_s=0.15",
+            "active.length_tension_width=0.4",
+            "active.lambda_opt=1.0",
+        ])
+        .unwrap(),
+    )
+    .unwrap();
+    let (a, b) = (plain.max_active[0], lt.max_active[0]);
+    println!("max T^a_c without / with the length-tension factor: {a:.4} / {b:.4}");
+    assert!(a > 1.0, "the pacemaker must contract the tube: {a}");
+    assert!(b < 0.98 * a && b > 0.5 * a, "{b} vs {a}");
+}

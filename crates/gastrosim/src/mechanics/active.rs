@@ -154,4 +154,30 @@ mod tests {
         };
         assert!(dec.validate().unwrap_err().contains("must not decrease"));
     }
+
+    #[test]
+    fn length_tension_factor_is_one_when_off_and_a_parabola_when_on() {
+        let a = ActiveLaw::default();
+        assert_eq!(a.length_tension(0.7), 1.0);
+        assert_eq!(a.length_tension(1.6), 1.0);
+        let lt = ActiveLaw {
+            length_tension_width: 0.4,
+            lambda_opt: 1.2,
+            ..a
+        };
+        lt.validate().unwrap();
+        assert_eq!(lt.length_tension(1.2), 1.0);
+        assert!((lt.length_tension(1.4) - 0.75).abs() < 1e-12);
+        assert!((lt.length_tension(1.0) - 0.75).abs() < 1e-12);
+        assert_eq!(lt.length_tension(1.7), 0.0);
+        assert_eq!(lt.length_tension(0.7), 0.0);
+        let bad = ActiveLaw {
+            length_tension_width: -1.0,
+            ..a
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .starts_with("length_tension_width = -1"));
+    }
 }
