@@ -501,3 +501,84 @@ figures = false
     assert_eq!(s["status"], "failed");
     assert!(s["reason"].as_str().unwrap().contains("non-finite"));
 }
+
+#[test]
+fn bad_electromechanical_input_gets_one_line_and_exit_code_2() {
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &["--set", "time.coupled_safety=2"],
+            "time.coupled_safety = 2",
+        ),
+        (
+            &["--set", "electro.feedback_interval_ms=0"],
+            "electro.feedback_interval_ms = 0",
+        ),
+        (
+            &["--set", "electro.model=\"hh1952\""],
+            "electro.model = hh1952",
+        ),
+        (
+            &[
+                "--set",
+                "active.c11=-30",
+                "--set",
+                "active.c10=0",
+                "--set",
+                "active.c9=0",
+                "--set",
+                "active.c8=0",
+            ],
+            "must not decrease",
+        ),
+        (
+            &["--set", "active.ca_max_um=0.05"],
+            "active.ca_max_um = 0.05",
+        ),
+        (
+            &["--set", "active.length_tension_width=-1"],
+            "active.length_tension_width = -1",
+        ),
+        (&["--set", "active.bogus=1"], "bogus"),
+        (
+            &["--set", "output.animation_every_s=0"],
+            "output.animation_every_s = 0",
+        ),
+        (&["--set", "time.dt_s=1.0"], "stability limit"),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (extra, needle) in cases {
+        let mut args = vec![
+            "run",
+            "--scenario",
+            "electromechanical",
+            "--out",
+            dir.path().to_str().unwrap(),
+            "--set",
+            "grid.around=16",
+            "--set",
+            "grid.along=16",
+        ];
+        args.extend_from_slice(extra);
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
+        let line = error_line(&o);
+        assert!(
+            line.contains(needle),
+            "{extra:?}: '{line}' does not mention '{needle}'"
+        );
+    }
+    // The coupled mode needs an [electro] section.
+    let d2 = tempfile::tempdir().unwrap();
+    let f = write(
+        d2.path(),
+        "noel.toml",
+        "name = \"n\"\n[geometry]\nkind = \"cylinder\"\nradius_cm = 1.0\nlength_cm = 5.0\n[time]\nmode = \"electromechanical\"\n",
+    );
+    let o = run(&["run", &f, "--out", d2.path().join("o").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        error_line(&o).contains("needs an [electro] section"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -337,7 +337,13 @@ pub fn setup(scn: &Scenario) -> Result<(Scenario, ReferenceSurface, Simulation),
         mem,
         surf.x.clone(),
         mode,
-        resolved.time.dt_s.map(|d| d * units::SECOND),
+        // The inflation of an electromechanical run always takes the automatic step;
+        // `time.dt_s` is the mechanics step of its coupled phase.
+        if resolved.time.mode == TimeMode::Electromechanical {
+            None
+        } else {
+            resolved.time.dt_s.map(|d| d * units::SECOND)
+        },
         resolved.time.safety,
         surf.region.clone(),
         surf.region_names.clone(),
