@@ -386,6 +386,8 @@ fn electromechanical_run_writes_coupled_outputs() {
     ] {
         assert!(header.contains(col), "probes.csv lacks {col}: {header}");
     }
+    let ro = std::fs::read_to_string(out.join("regions_over_run.csv")).unwrap();
+    assert!(ro.starts_with("region,field,unit,min,mean,max\n") && ro.contains(",Ta_c,mN/cm,"));
     let rt = std::fs::read_to_string(out.join("regions_time.csv")).unwrap();
     assert!(rt.starts_with("t (s),region,field,unit,min,mean,max\n"));
     let times: std::collections::BTreeSet<&str> = rt

@@ -242,6 +242,37 @@ mod tests {
     }
 
     #[test]
+    fn update_in_place_equals_a_fresh_assembly_on_the_deformed_surface() {
+        let grid = Grid::new(12, 9);
+        let cyl = Cylinder {
+            radius: 1.0,
+            length: 3.0,
+        };
+        let surf = build(&cyl, grid, &thirds(), Sides::None).unwrap();
+        let sigma = Conductivity {
+            fibre: FibreDirection::Along,
+            along: 2.0,
+            across: 0.3,
+        };
+        let mut op = SurfaceDiffusion::new(grid, &surf.x, sigma);
+        let x1: Vec<V3> = surf
+            .x
+            .iter()
+            .map(|p| {
+                let s = 1.0 + 0.1 * (1.3 * p[2]).sin();
+                [s * p[0], s * p[1] + 0.05 * p[2], 1.2 * p[2]]
+            })
+            .collect();
+        op.update(&x1);
+        let fresh = SurfaceDiffusion::new(grid, &x1, sigma);
+        assert_eq!(op.stencil, fresh.stencil);
+        assert_eq!(op.area, fresh.area);
+        // And the deformation changed the operator.
+        let orig = SurfaceDiffusion::new(grid, &surf.x, sigma);
+        assert_ne!(op.stencil, orig.stencil);
+    }
+
+    #[test]
     fn stretch_enters_as_the_papers_g_over_lambda() {
         // A cylinder stretched uniformly by (λ_c, λ_l): for φ = φ(Z) of the reference axial
         // coordinate, the operator on the current surface is σ_f φ''(Z)/λ_l², i.e. the

@@ -678,6 +678,15 @@ pub(super) fn run_electromechanical(
         return Err(RunError::Coupling(err));
     }
     write_atomic(&out.join("regions.csv"), tables.regions_csv().as_bytes())?;
+    let over_run = FieldTables {
+        fields: BTreeMap::new(),
+        regions: envelope.regions.clone(),
+        units: tables.units.clone(),
+    };
+    write_atomic(
+        &out.join("regions_over_run.csv"),
+        over_run.regions_csv().as_bytes(),
+    )?;
     if resolved.output.maps {
         write_maps(&out.join("maps"), &surf, &fields)?;
     }
