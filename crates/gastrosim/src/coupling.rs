@@ -113,6 +113,7 @@ impl Electromechanics {
             Some(d) if d > limit => {
                 return Err(SimError::DtTooLarge {
                     dt_s: crate::units::to_seconds(d),
+                    state: "inflated",
                     limit_s: crate::units::to_seconds(limit),
                     omega: sim.stability.omega_max,
                     damping: 0.0,

@@ -65,10 +65,12 @@ pub struct Stability {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
     /// A fixed time step above the measured stability limit.
-    #[error("time.dt_s = {dt_s:e} s exceeds the explicit stability limit {limit_s:e} s measured at the initial state (ω_max = {omega:.3e}/ms, damping rate {damping:.3e}/ms); use time.dt_s ≤ {limit_s:.3e} or omit time.dt_s for the automatic step")]
+    #[error("time.dt_s = {dt_s:e} s exceeds the explicit stability limit {limit_s:e} s measured at the {state} state (ω_max = {omega:.3e}/ms, damping rate {damping:.3e}/ms); use time.dt_s ≤ {limit_s:.3e} or omit time.dt_s for the automatic step")]
     DtTooLarge {
         /// Requested step (s).
         dt_s: f64,
+        /// Where the limit was measured (`initial`, `inflated`).
+        state: &'static str,
         /// Limit (s).
         limit_s: f64,
         /// ω_max (1/ms).
@@ -219,6 +221,7 @@ impl Simulation {
             Some(dt) if dt > sim.stability.dt_max => {
                 return Err(SimError::DtTooLarge {
                     dt_s: crate::units::to_seconds(dt),
+                    state: "initial",
                     limit_s: crate::units::to_seconds(sim.stability.dt_max),
                     omega: sim.stability.omega_max,
                     damping: sim.stability.damping_max,
