@@ -42,3 +42,25 @@ fn tissue_step_local(bencher: divan::Bencher, n: usize) {
         .counter(divan::counter::ItemsCount::new(2 * n * n))
         .bench_local(|| t.step().unwrap());
 }
+
+/// Re-assembly of a propagation operator on the current surface (the coupled model's
+/// mechano-electric feedback). Counter = nodes.
+#[divan::bench(args = [64, 128, 256])]
+fn diffusion_update(bencher: divan::Bencher, n: usize) {
+    use gastrosim::electro::diffusion::{Conductivity, FibreDirection, SurfaceDiffusion};
+    let scn = Scenario::builtin(
+        "waves",
+        &[format!("grid.around={n}"), format!("grid.along={n}")],
+    )
+    .unwrap();
+    let surf = scn.reference_surface().unwrap();
+    let sigma = Conductivity {
+        fibre: FibreDirection::Along,
+        along: 2e-4,
+        across: 2e-5,
+    };
+    let mut op = SurfaceDiffusion::new(surf.grid, &surf.x, sigma);
+    bencher
+        .counter(divan::counter::ItemsCount::new(n * n))
+        .bench_local(|| op.update(&surf.x));
+}

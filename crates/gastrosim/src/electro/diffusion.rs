@@ -48,21 +48,6 @@ pub struct SurfaceDiffusion {
     area: Vec<f64>,
 }
 
-#[inline(always)]
-fn slot(grid: &Grid, from: usize, to: usize) -> usize {
-    let (i0, j0) = grid.ij(from);
-    let (i1, j1) = grid.ij(to);
-    let di = if i1 == i0 {
-        0
-    } else if i1 == (i0 + 1) % grid.n1 {
-        1
-    } else {
-        -1
-    };
-    let dj = j1 as isize - j0 as isize;
-    ((di + 1) + 3 * (dj + 1)) as usize
-}
-
 impl SurfaceDiffusion {
     /// Assemble on positions `x` (cm) with conductivity `sigma`.
     pub fn new(grid: Grid, x: &[V3], sigma: Conductivity) -> Self {
@@ -87,57 +72,94 @@ impl SurfaceDiffusion {
     pub fn update(&mut self, x: &[V3]) {
         let grid = self.grid;
         let sigma = self.sigma;
-        let stencil = &mut self.stencil;
-        let area = &mut self.area;
-        stencil.iter_mut().for_each(|s| *s = [0.0; 9]);
-        area.iter_mut().for_each(|a| *a = 0.0);
-        for j in 0..grid.n2 - 1 {
-            for i in 0..grid.n1 {
-                let nodes = grid.cell_nodes(i, j);
-                let e = cell_edges(&gather(&grid, x, i, j));
-                // Edge endpoints as node indices: c0 = p00→p10, c1 = p01→p11, l0 = p00→p01, l1 = p10→p11.
-                let ends = [
-                    (nodes[0], nodes[1]),
-                    (nodes[2], nodes[3]),
-                    (nodes[0], nodes[2]),
-                    (nodes[1], nodes[3]),
-                ];
-                for (q, &(ci, li)) in CORNER_EDGES.iter().enumerate() {
-                    let (c, l) = (e[ci], e[2 + li]);
-                    let (a11, a22, a12) = (dot(c, c), dot(l, l), dot(c, l));
-                    let det = a11 * a22 - a12 * a12;
-                    let w = 0.25 * det.max(0.0).sqrt();
-                    area[nodes[CORNER_NODE[q]]] += w;
-                    // Contravariant conductivity.
-                    let (mut s11, mut s22, s12) = (
-                        sigma.across * a22 / det,
-                        sigma.across * a11 / det,
-                        -sigma.across * a12 / det,
-                    );
-                    match sigma.fibre {
-                        FibreDirection::Around => s11 += (sigma.along - sigma.across) / a11,
-                        FibreDirection::Along => s22 += (sigma.along - sigma.across) / a22,
+        let n1 = grid.n1;
+        let ncr = grid.n2 - 1;
+        self.stencil.par_iter_mut().for_each(|s| *s = [0.0; 9]);
+        self.area.par_iter_mut().for_each(|a| *a = 0.0);
+        // Two colours of cell rows (row j touches node rows j and j+1 only), each in parallel
+        // over rows: deterministic for any number of threads.
+        for phase in 0..2 {
+            let (st, ar) = if phase == 0 {
+                (&mut self.stencil[..], &mut self.area[..])
+            } else {
+                (&mut self.stencil[n1..], &mut self.area[n1..])
+            };
+            st.par_chunks_mut(2 * n1)
+                .zip(ar.par_chunks_mut(2 * n1))
+                .enumerate()
+                .for_each(|(c, (sch, ach))| {
+                    let j = 2 * c + phase;
+                    if j >= ncr || sch.len() < 2 * n1 {
+                        return;
                     }
-                    // d1 = φ[cb] − φ[ca], d2 = φ[lb] − φ[la]; K += w Bᵀ σ B.
-                    let (ca, cb) = ends[ci];
-                    let (la, lb) = ends[2 + li];
-                    let b = [[(cb, 1.0), (ca, -1.0)], [(lb, 1.0), (la, -1.0)]];
-                    let s = [[s11, s12], [s12, s22]];
-                    for (al, row) in b.iter().enumerate() {
-                        for &(nu, bu) in row {
-                            for (be, col) in b.iter().enumerate() {
-                                for &(nv, bv) in col {
-                                    stencil[nu][slot(&grid, nu, nv)] -= w * bu * s[al][be] * bv;
-                                }
-                            }
+                    for i in 0..n1 {
+                        Self::cell(&grid, sigma, x, i, j, sch, ach);
+                    }
+                });
+        }
+        let area = &self.area;
+        self.stencil
+            .par_iter_mut()
+            .zip(area.par_iter())
+            .for_each(|(st, &a)| {
+                for c in st.iter_mut() {
+                    *c /= a;
+                }
+            });
+    }
+
+    /// Add cell `(i, j)`'s contributions into the two node rows starting at row `j`
+    /// (`sch`, `ach`: local slices of the stencil and the areas).
+    #[inline]
+    fn cell(
+        grid: &Grid,
+        sigma: Conductivity,
+        x: &[V3],
+        i: usize,
+        j: usize,
+        sch: &mut [[f64; 9]],
+        ach: &mut [f64],
+    ) {
+        let n1 = grid.n1;
+        let e = cell_edges(&gather(grid, x, i, j));
+        // Local nodes [p00, p10, p01, p11] at offsets (di, dj) and their slots in the rows.
+        const OFF: [(i32, i32); 4] = [(0, 0), (1, 0), (0, 1), (1, 1)];
+        let i1 = if i + 1 == n1 { 0 } else { i + 1 };
+        let local = [i, i1, n1 + i, n1 + i1];
+        // Edge endpoints (local): c0 = p00→p10, c1 = p01→p11, l0 = p00→p01, l1 = p10→p11.
+        const ENDS: [(usize, usize); 4] = [(0, 1), (2, 3), (0, 2), (1, 3)];
+        for (q, &(ci, li)) in CORNER_EDGES.iter().enumerate() {
+            let (c, l) = (e[ci], e[2 + li]);
+            let (a11, a22, a12) = (dot(c, c), dot(l, l), dot(c, l));
+            let det = a11 * a22 - a12 * a12;
+            let w = 0.25 * det.max(0.0).sqrt();
+            ach[local[CORNER_NODE[q]]] += w;
+            // Contravariant conductivity.
+            let (mut s11, mut s22, s12) = (
+                sigma.across * a22 / det,
+                sigma.across * a11 / det,
+                -sigma.across * a12 / det,
+            );
+            match sigma.fibre {
+                FibreDirection::Around => s11 += (sigma.along - sigma.across) / a11,
+                FibreDirection::Along => s22 += (sigma.along - sigma.across) / a22,
+            }
+            // d1 = φ[cb] − φ[ca], d2 = φ[lb] − φ[la]; K += w Bᵀ σ B.
+            let (ca, cb) = ENDS[ci];
+            let (la, lb) = ENDS[2 + li];
+            let b = [[(cb, 1.0), (ca, -1.0)], [(lb, 1.0), (la, -1.0)]];
+            let s = [[s11, s12], [s12, s22]];
+            for (al, row) in b.iter().enumerate() {
+                for &(nu, bu) in row {
+                    for (be, col) in b.iter().enumerate() {
+                        for &(nv, bv) in col {
+                            let di = OFF[nv].0 - OFF[nu].0;
+                            let dj = OFF[nv].1 - OFF[nu].1;
+                            let slot = ((di + 1) + 3 * (dj + 1)) as usize;
+                            sch[local[nu]][slot] -= w * bu * s[al][be] * bv;
                         }
                     }
                 }
-            }
-        }
-        for (st, &a) in stencil.iter_mut().zip(area.iter()) {
-            for c in st.iter_mut() {
-                *c /= a;
             }
         }
     }
