@@ -2,8 +2,8 @@
 //! views of the stomach and open-surface envelopes), probe traces and an animation.
 
 use super::maps::{
-    write_animation_gif, write_map_png, write_traces_png, write_view3d_png, AnimPanel, MapSpec,
-    PanelSpec, Series, View3dSpec,
+    write_animation_gif, write_map_png, write_traces_png, write_view3d_png, AnimPanel, PanelSpec,
+    Series, View3dSpec,
 };
 use super::summary::NamedField;
 use super::OutputError;
@@ -68,24 +68,7 @@ pub fn field_figures(
     )
     .map_err(|e| err(&p3, e))?;
     let pm = dir.join(format!("{stem}_map.png"));
-    write_map_png(
-        &pm,
-        &MapSpec {
-            title,
-            unit: f.unit,
-            n1: g.n1,
-            n2: g.n2,
-            values: &f.values,
-            s1: &surf.s1_deg,
-            s1_label: "angle from the greater curvature (deg)",
-            s2: &surf.s2_cm,
-            s2_label: "distance along the centreline from the start ring (cm)",
-            regions: Some((&surf.region, &surf.region_names)),
-            range,
-            mask: None,
-        },
-    )
-    .map_err(|e| err(&pm, e))
+    write_map_png(&pm, &super::envelope_spec(surf, title, f, range, None)).map_err(|e| err(&pm, e))
 }
 
 /// Probe traces over time: one panel per quantity, one line per probe.

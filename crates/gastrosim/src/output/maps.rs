@@ -1225,19 +1225,7 @@ pub fn write_map_png(path: &Path, spec: &MapSpec) -> Result<(), MapError> {
 
     // ---- title and summary line
     let cx = MAP_SIZE.0 as i32 / 2;
-    let title_size = [24u32, 20, 16, 12]
-        .into_iter()
-        .find(|&sz| text_width(spec.title, sz) <= MAP_SIZE.0 as f64 - 30.0)
-        .unwrap_or(12);
-    put_text(
-        &root,
-        spec.title,
-        (cx, 26),
-        title_size,
-        BLACK,
-        Align::Center,
-        false,
-    )?;
+    title_line(&root, spec.title)?;
     let mut summary = format!("{} × {} nodes", spec.n1, spec.n2);
     match data_mm {
         Some((a, b)) => summary += &format!("   ·   data min {}, max {}", fmt_sig(a), fmt_sig(b)),
@@ -1393,6 +1381,26 @@ pub fn write_map_png(path: &Path, spec: &MapSpec) -> Result<(), MapError> {
 }
 
 /// Colour range from the user range or the finite data, widened if degenerate.
+/// The figure title, centred at the top in the largest size that fits.
+fn title_line<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+) -> Result<(), MapError> {
+    let size = [24u32, 20, 16, 12]
+        .into_iter()
+        .find(|&sz| text_width(title, sz) <= MAP_SIZE.0 as f64 - 30.0)
+        .unwrap_or(12);
+    put_text(
+        root,
+        title,
+        (MAP_SIZE.0 as i32 / 2, 26),
+        size,
+        BLACK,
+        Align::Center,
+        false,
+    )
+}
+
 /// The vertical colour bar at `BAR_LEFT`, from pixel row `t` to `b` (`h` rows), with ticks
 /// and the label composed of `title` and `unit`.
 fn colour_bar<DB: DrawingBackend>(
@@ -1645,19 +1653,7 @@ pub fn write_view3d_png(path: &Path, spec: &View3dSpec) -> Result<(), MapError> 
     let root = BitMapBackend::new(path, MAP_SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(de)?;
     let cx = MAP_SIZE.0 as i32 / 2;
-    let title_size = [24u32, 20, 16, 12]
-        .into_iter()
-        .find(|&sz| text_width(spec.title, sz) <= MAP_SIZE.0 as f64 - 30.0)
-        .unwrap_or(12);
-    put_text(
-        &root,
-        spec.title,
-        (cx, 26),
-        title_size,
-        BLACK,
-        Align::Center,
-        false,
-    )?;
+    title_line(&root, spec.title)?;
     let summary = match data_mm {
         Some((a, b)) => format!("data min {}, max {}", fmt_sig(a), fmt_sig(b)),
         None => "no finite values".into(),

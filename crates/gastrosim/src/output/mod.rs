@@ -34,6 +34,30 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     std::fs::rename(&tmp, path).map_err(err)
 }
 
+/// The open-surface envelope map of field `f` on `surf`, with its regions.
+pub fn envelope_spec<'a>(
+    surf: &'a crate::geometry::ReferenceSurface,
+    title: &'a str,
+    f: &'a summary::NamedField,
+    range: Option<(f64, f64)>,
+    mask: Option<&'a [bool]>,
+) -> maps::MapSpec<'a> {
+    maps::MapSpec {
+        title,
+        unit: f.unit,
+        n1: surf.grid.n1,
+        n2: surf.grid.n2,
+        values: &f.values,
+        s1: &surf.s1_deg,
+        s1_label: "angle from the greater curvature (deg)",
+        s2: &surf.s2_cm,
+        s2_label: "distance along the centreline from the start ring (cm)",
+        regions: Some((&surf.region, &surf.region_names)),
+        range,
+        mask,
+    }
+}
+
 /// Write one PNG map per field on the open surface envelope into `dir` (`<field>.png`),
 /// with region boundaries and names; the force maps hatch the wrinkled nodes.
 pub fn write_maps(
@@ -45,7 +69,6 @@ pub fn write_maps(
         path: dir.to_path_buf(),
         msg: e.to_string(),
     })?;
-    let g = surf.grid;
     let wrinkled: Option<Vec<bool>> = fields
         .iter()
         .find(|f| f.name == "wrinkled")
@@ -57,20 +80,7 @@ pub fn write_maps(
             _ => None,
         };
         let title = format!("{} [{}]", f.title, f.name);
-        let spec = maps::MapSpec {
-            title: &title,
-            unit: f.unit,
-            n1: g.n1,
-            n2: g.n2,
-            values: &f.values,
-            s1: &surf.s1_deg,
-            s1_label: "angle from the greater curvature (deg)",
-            s2: &surf.s2_cm,
-            s2_label: "distance along the centreline from the start ring (cm)",
-            regions: Some((&surf.region, &surf.region_names)),
-            range: None,
-            mask,
-        };
+        let spec = envelope_spec(surf, &title, f, None, mask);
         maps::write_map_png(&path, &spec).map_err(|e| OutputError {
             path: path.clone(),
             msg: e.to_string(),
