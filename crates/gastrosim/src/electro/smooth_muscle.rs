@@ -110,6 +110,11 @@ pub struct SmoothMuscleParams {
     pub k_ca_in: f64,
     /// Calcium loss rate k_out (1/ms); the paper's 0.3 s⁻¹ = 0.3e-3 ms⁻¹.
     pub k_ca_out: f64,
+    /// Time scale s of the membrane kinetics (1): every rate of eq 13 and every ionic
+    /// conductance of eq 12 is divided by s, so without stimulus and diffusion the cell's
+    /// trajectory is exactly φ(t) = φ₁(t/s) (same rest, same spike, s times slower). In a
+    /// tissue, CV ∝ √(D/s) and the front width ∝ √(D s). Eqs 8–9 (z, Ca) are not scaled.
+    pub time_scale: f64,
 }
 
 impl Default for SmoothMuscleParams {
@@ -141,6 +146,7 @@ impl Default for SmoothMuscleParams {
             zeta: 0.5,    // 1/µM, calibrated (half-inhibition at 2 µM)
             k_ca_in: 6.0e-5, // µM/(ms·mV) = 0.060 µM/(s·mV), calibrated (paper 0.2, see docs)
             k_ca_out: 3.0e-4, // 1/ms = 0.3 s⁻¹, printed in eq 8
+            time_scale: 1.0, // the printed rates in 1/ms
         }
     }
 }
@@ -213,6 +219,12 @@ impl SmoothMuscleParams {
             self.k_ca_out > 0.0,
             "must be > 0 (1/ms)",
         );
+        check(
+            "time_scale",
+            self.time_scale,
+            self.time_scale > 0.0 && self.time_scale <= 1000.0,
+            "must be in (0, 1000]",
+        );
         if errs.is_empty() {
             Ok(())
         } else {
@@ -237,6 +249,8 @@ pub struct SmRates {
 #[derive(Debug, Clone, PartialEq)]
 pub struct SmoothMuscle {
     p: SmoothMuscleParams,
+    /// 1/s, the rate and conductance factor of [`SmoothMuscleParams::time_scale`].
+    inv_s: f64,
     rest: [f64; MAX_STATE],
 }
 
@@ -256,6 +270,7 @@ impl SmoothMuscle {
         p.validate()?;
         let mut m = Self {
             p,
+            inv_s: 1.0 / p.time_scale,
             rest: [0.0; MAX_STATE],
         };
         m.rest = m.compute_rest()?;
@@ -267,19 +282,21 @@ impl SmoothMuscle {
         &self.p
     }
 
-    /// All six rates (1/ms) at potential `phi` (mV), eq 13 corrected.
+    /// All six rates (1/ms) at potential `phi` (mV), eq 13 corrected, divided by the
+    /// time scale s.
     #[inline]
     pub fn rates(&self, phi: f64) -> SmRates {
         let p = &self.p;
+        let k = self.inv_s;
         SmRates {
             // 0.005 (φ−φ_αm)/[1−e^{−0.1(φ−φ_αm)}] = 0.05 vtrap(0.1(φ−φ_αm))
-            alpha_m: 0.05 * vtrap(0.1 * (phi - p.phi_alpha_m)),
-            beta_m: 0.2 * (-(phi - p.phi_beta_m) * (1.0 / 38.0)).exp(),
-            alpha_h: 0.014 * (-(phi - p.phi_alpha_h) * 0.05).exp(),
-            beta_h: 0.2 / (1.0 + (-0.2 * (phi - p.phi_beta_h)).exp()),
+            alpha_m: k * 0.05 * vtrap(0.1 * (phi - p.phi_alpha_m)),
+            beta_m: k * 0.2 * (-(phi - p.phi_beta_m) * (1.0 / 38.0)).exp(),
+            alpha_h: k * 0.014 * (-(phi - p.phi_alpha_h) * 0.05).exp(),
+            beta_h: k * 0.2 / (1.0 + (-0.2 * (phi - p.phi_beta_h)).exp()),
             // 0.006 (φ−φ_αn)/[1−e^{−0.1(φ−φ_αn)}] = 0.06 vtrap(0.1(φ−φ_αn))
-            alpha_n: 0.06 * vtrap(0.1 * (phi - p.phi_alpha_n)),
-            beta_n: 0.75 * (-(phi - p.phi_beta_n) * 0.0125).exp(),
+            alpha_n: k * 0.06 * vtrap(0.1 * (phi - p.phi_alpha_n)),
+            beta_n: k * 0.75 * (-(phi - p.phi_beta_n) * 0.0125).exp(),
         }
     }
 
@@ -334,11 +351,19 @@ impl SmoothMuscle {
         Ok(self.steady_state_at(phi))
     }
 
+    /// The sodium and potassium conductances (mS/cm²), divided by the time scale s.
     #[inline]
     fn conductances(&self, y: &[f64; MAX_STATE]) -> (f64, f64) {
         let (m, h, n) = (y[idx::M], y[idx::H], y[idx::N]);
         let n2 = n * n;
-        (self.p.g_na * m * m * m * h, self.p.g_k * n2 * n2)
+        let k = self.inv_s;
+        (k * self.p.g_na * m * m * m * h, k * self.p.g_k * n2 * n2)
+    }
+
+    /// The leak conductance (mS/cm²), divided by the time scale s.
+    #[inline]
+    fn g_leak(&self) -> f64 {
+        self.inv_s * self.p.g_cl
     }
 }
 
@@ -399,8 +424,9 @@ impl CellModel for SmoothMuscle {
 
         // 2. The gates-frozen sub-flow: φ, exactly, with the updated conductances.
         let (g_na, g_k) = self.conductances(y);
-        let g = g_na + g_k + p.g_cl;
-        let g_e = g_na * p.phi_na + g_k * p.phi_k + p.g_cl * p.phi_cl;
+        let g_cl = self.g_leak();
+        let g = g_na + g_k + g_cl;
+        let g_e = g_na * p.phi_na + g_k * p.phi_k + g_cl * p.phi_cl;
         y[idx::PHI] = phi_exponential(phi, g, g_e, i_stim, p.c_m, dt);
     }
 
@@ -409,7 +435,7 @@ impl CellModel for SmoothMuscle {
         let p = &self.p;
         let phi = y[idx::PHI];
         let (g_na, g_k) = self.conductances(y);
-        g_na * (phi - p.phi_na) + g_k * (phi - p.phi_k) + p.g_cl * (phi - p.phi_cl)
+        g_na * (phi - p.phi_na) + g_k * (phi - p.phi_k) + self.g_leak() * (phi - p.phi_cl)
     }
 
     fn c_m(&self) -> f64 {
@@ -419,8 +445,9 @@ impl CellModel for SmoothMuscle {
     /// 0.25 ms: over the calibrated spike the max |φ error| is 0.03 mV and the max |Ca
     /// error| 3e-4 µM (errors 0.43 mV / 1.2e-3 µM at 1 ms, 0.09 mV at 0.5 ms). The spike
     /// is slow (upstroke ≈ 10 ms), so the cell itself allows far larger steps than HH.
+    /// With a time scale s the same accuracy holds at s × 0.25 ms.
     fn dt_max_hint(&self) -> f64 {
-        0.25
+        0.25 * self.p.time_scale
     }
 
     fn current_names(&self) -> &'static [&'static str] {
@@ -437,7 +464,7 @@ impl CellModel for SmoothMuscle {
         let (g_na, g_k) = self.conductances(y);
         out[0] = g_na * (phi - p.phi_na);
         out[1] = g_k * (phi - p.phi_k);
-        out[2] = p.g_cl * (phi - p.phi_cl);
+        out[2] = self.g_leak() * (phi - p.phi_cl);
         out[3] = out[0] + out[1] + out[2];
         out[4] = self.ca_influx(phi, y[idx::Z], y[idx::CA]);
     }
@@ -805,6 +832,79 @@ mod tests {
         m.rhs(&y, 3.0, &mut dy);
         assert!((dy[0] - (3.0 - sum) / m.c_m()).abs() < 1e-12);
         assert!((dy[idx::CA] - (cur[4].2 - m.params().k_ca_out * y[idx::CA])).abs() < 1e-15);
+    }
+
+    /// `time_scale = s` is an exact rescaling of time for φ and the gates: with the
+    /// stimulus scaled to amplitude/s over s × its duration and the step s × dt, the
+    /// discrete φ trajectory is the s = 1 one (Rush–Larsen and the exact φ update are
+    /// invariant). z and Ca (eqs 8–9) are not scaled, so they differ: with the same
+    /// impulse stretched 4×, Ca takes in more (longer time above φ_z).
+    #[test]
+    fn time_scale_is_an_exact_rescaling_of_the_membrane_kinetics() {
+        let one = model();
+        let s = 4.0;
+        let slow = SmoothMuscle::new(SmoothMuscleParams {
+            time_scale: s,
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(slow.resting_state(), one.resting_state());
+        let a = simulate(
+            &one,
+            &StimulusTrain::single(22.0, 5.0, 10.0),
+            0.05,
+            120.0,
+            1,
+        );
+        let b = simulate(
+            &slow,
+            &StimulusTrain::single(22.0 / s, 5.0 * s, 10.0 * s),
+            0.05 * s,
+            120.0 * s,
+            1,
+        );
+        let (pa, pb) = (a.column("phi").unwrap(), b.column("phi").unwrap());
+        assert_eq!(pa.len(), pb.len());
+        let err = pa
+            .iter()
+            .zip(pb)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-9, "max |φ_s(s t) − φ_1(t)| = {err:e} mV");
+        assert!(depol(&a) > 65.0, "the impulse fires: {}", depol(&a));
+        for g in ["m", "h", "n"] {
+            let (ga, gb) = (a.column(g).unwrap(), b.column(g).unwrap());
+            let e = ga
+                .iter()
+                .zip(gb)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
+            assert!(e < 1e-12, "gate {g}: {e:e}");
+        }
+        // The ionic current is divided by s.
+        let (ia, ib) = (a.column("i_ion").unwrap(), b.column("i_ion").unwrap());
+        let k = ia.iter().map(|x| x.abs()).fold(0.0, f64::max);
+        let e = ia
+            .iter()
+            .zip(ib)
+            .map(|(x, y)| (x - s * y).abs())
+            .fold(0.0, f64::max);
+        assert!(e < 1e-9 * k.max(1.0), "i_ion: {e:e}");
+        // Calcium is not rescaled: the stretched spike lets in more.
+        let ca_max = |t: &Trace| t.column("ca").unwrap().iter().cloned().fold(0.0, f64::max);
+        assert!(
+            ca_max(&b) > 1.5 * ca_max(&a),
+            "{} vs {}",
+            ca_max(&b),
+            ca_max(&a)
+        );
+        let bad = SmoothMuscleParams {
+            time_scale: 0.0,
+            ..Default::default()
+        };
+        let e = bad.validate().unwrap_err();
+        assert!(e.contains("time_scale = 0: must be in (0, 1000]"), "{e}");
+        assert!((slow.dt_max_hint() - s * one.dt_max_hint()).abs() < 1e-15);
     }
 
     #[test]
