@@ -13,6 +13,14 @@
 //! `safety` × the explicit limit `2 C_m / ρ(L)` (ρ bounded by Gershgorin) — multirate, so the
 //! reaction step is chosen for accuracy only; (4) activation times (first upward crossing of
 //! the threshold) are recorded.
+//!
+//! **Super-time-stepping ([`PropagationScheme::Rkl1`]).** Instead of n explicit Euler
+//! sub-steps, one Runge–Kutta–Legendre step of s stages (Meyer, Balsara & Aslam 2012, RKL1):
+//! `Y₀ = φ`, `Y₁ = Y₀ + w h L Y₀`, `Y_j = μ_j Y_{j−1} + ν_j Y_{j−2} + μ_j w h L Y_{j−1}`,
+//! `μ_j = (2j−1)/j`, `ν_j = (1−j)/j`, `w = 2/(s² + s)`, `h = dt/C_m`. Its stability polynomial
+//! is the Legendre polynomial `P_s(1 + w z)`, bounded by 1 for `z ∈ [−(s² + s), 0]`, so s
+//! stages cover `(s² + s)/2` Euler sub-steps: O(√n) operator applications instead of O(n).
+//! First order, like the splitting; conservative (every stage adds operator images only).
 
 use super::cell::{CellModel, MAX_STATE};
 use super::diffusion::SurfaceDiffusion;
@@ -95,6 +103,34 @@ impl Propagation {
     }
 }
 
+/// How the propagation part of a step is integrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PropagationScheme {
+    /// Explicit Euler sub-steps below the explicit limit (n operator applications).
+    #[default]
+    Euler,
+    /// One first-order Runge–Kutta–Legendre super-step (s operator applications with
+    /// `(s² + s)/2 ≥ n`).
+    Rkl1,
+}
+
+impl PropagationScheme {
+    /// Operator applications per step that cover `n_euler` explicit Euler sub-steps.
+    pub fn applications(self, n_euler: usize) -> usize {
+        match self {
+            Self::Euler => n_euler.max(1),
+            Self::Rkl1 => {
+                let mut s = 1;
+                while s * (s + 1) / 2 < n_euler {
+                    s += 1;
+                }
+                s
+            }
+        }
+    }
+}
+
 /// One smooth-muscle layer.
 #[derive(Debug)]
 pub struct Layer<M: CellModel> {
@@ -112,6 +148,8 @@ pub struct Layer<M: CellModel> {
     prop: Propagation,
     current: Vec<f64>,
     prev: Vec<f64>,
+    /// Y_{j−2} of the Runge–Kutta–Legendre stages.
+    stage: Vec<f64>,
     grid: Grid,
 }
 
@@ -137,6 +175,7 @@ impl<M: CellModel> Layer<M> {
             prop,
             current: vec![0.0; n],
             prev: vec![rest[0]; n],
+            stage: vec![0.0; n],
             grid,
             model,
         }
@@ -245,6 +284,34 @@ impl<M: CellModel> Layer<M> {
         }
     }
 
+    /// Propagation over `dt` (ms) in one Runge–Kutta–Legendre (RKL1) step of `s` stages
+    /// (module docs): stable for `dt` up to `(s² + s)/2` times the explicit Euler limit.
+    pub fn propagate_rkl1(&mut self, dt: f64, s: usize) {
+        let s = s.max(1);
+        let h = dt / self.model.c_m();
+        let w = 2.0 / (s * s + s) as f64;
+        self.stage.copy_from_slice(&self.phi);
+        self.prop.apply(&self.phi, &mut self.current);
+        let cur = &self.current;
+        self.phi
+            .par_iter_mut()
+            .zip(cur.par_iter())
+            .for_each(|(p, c)| *p += w * h * c);
+        for j in 2..=s {
+            let jf = j as f64;
+            let mu = (2.0 * jf - 1.0) / jf;
+            let nu = (1.0 - jf) / jf;
+            let muw = mu * w * h;
+            self.prop.apply(&self.phi, &mut self.current);
+            let (phi, cur) = (&self.phi, &self.current);
+            self.stage
+                .par_iter_mut()
+                .zip(phi.par_iter().zip(cur.par_iter()))
+                .for_each(|(a, (p, c))| *a = mu * p + nu * *a + muw * c);
+            std::mem::swap(&mut self.stage, &mut self.phi);
+        }
+    }
+
     /// Re-assemble the propagation operator on the deformed surface `x` (cm).
     pub fn update_geometry(&mut self, x: &[crate::vec3::V3]) {
         self.prop.update_geometry(x);
@@ -311,6 +378,11 @@ pub enum TissueError {
     },
 }
 
+/// Explicit Euler sub-steps of `dt` that keep each below `safety` × the layer's limit.
+fn euler_substeps<M: CellModel>(dt: f64, safety: f64, layer: &Layer<M>) -> usize {
+    ((dt / (safety * layer.propagation_dt_limit())).ceil() as usize).max(1)
+}
+
 /// The layers, pacemakers and clock of the electrical model.
 #[derive(Debug)]
 pub struct Tissue<M: CellModel> {
@@ -330,6 +402,8 @@ pub struct Tissue<M: CellModel> {
     pub steps: u64,
     /// Fraction of the explicit propagation limit used by each sub-step.
     pub safety: f64,
+    /// How propagation is integrated; `n_sub` counts operator applications per step.
+    pub scheme: PropagationScheme,
 }
 
 impl<M: CellModel> Tissue<M> {
@@ -338,9 +412,21 @@ impl<M: CellModel> Tissue<M> {
     pub fn update_geometry(&mut self, x: &[crate::vec3::V3]) {
         for (l, layer) in self.layers.iter_mut().enumerate() {
             layer.update_geometry(x);
-            self.n_sub[l] =
-                ((self.dt / (self.safety * layer.propagation_dt_limit())).ceil() as usize).max(1);
+            self.n_sub[l] = self
+                .scheme
+                .applications(euler_substeps(self.dt, self.safety, layer));
         }
+    }
+
+    /// Use `scheme` for the propagation (re-chooses the applications per step).
+    pub fn with_scheme(mut self, scheme: PropagationScheme) -> Self {
+        self.scheme = scheme;
+        self.n_sub = self
+            .layers
+            .iter()
+            .map(|l| scheme.applications(euler_substeps(self.dt, self.safety, l)))
+            .collect();
+        self
     }
 
     /// Assemble; `safety` ∈ (0, 1] is the fraction of the explicit propagation limit used by
@@ -354,7 +440,7 @@ impl<M: CellModel> Tissue<M> {
     ) -> Self {
         let n_sub = layers
             .iter()
-            .map(|l| ((dt / (safety * l.propagation_dt_limit())).ceil() as usize).max(1))
+            .map(|l| euler_substeps(dt, safety, l))
             .collect();
         Self {
             layers,
@@ -365,6 +451,7 @@ impl<M: CellModel> Tissue<M> {
             threshold,
             steps: 0,
             safety,
+            scheme: PropagationScheme::Euler,
         }
     }
 
@@ -392,7 +479,10 @@ impl<M: CellModel> Tissue<M> {
         let t_new = self.t + dt;
         for (l, layer) in self.layers.iter_mut().enumerate() {
             layer.reaction(dt);
-            layer.propagate(dt, self.n_sub[l]);
+            match self.scheme {
+                PropagationScheme::Euler => layer.propagate(dt, self.n_sub[l]),
+                PropagationScheme::Rkl1 => layer.propagate_rkl1(dt, self.n_sub[l]),
+            }
             if let Some(k) = layer.record_activation(t_new, dt, self.threshold) {
                 let (i, j) = layer.grid.ij(k);
                 return Err(TissueError::NonFinite {

@@ -472,10 +472,10 @@ pub(super) fn run_electromechanical(
     ));
     for (l, layer) in em.tissue.layers.iter().enumerate() {
         obs.note(&format!(
-            "{} layer: model {}, {} propagation sub-steps per electrical step (explicit limit {:.3e} ms)",
+            "{} layer: model {}, {} per electrical step (explicit limit {:.3e} ms)",
             layer.name,
             layer.model.name(),
-            em.tissue.n_sub[l],
+            super::electro::propagation_note(em.tissue.scheme, em.tissue.n_sub[l]),
             layer.propagation_dt_limit()
         ));
     }

@@ -4,7 +4,7 @@
 use super::{Observer, Progress, RunError, RunOutcome, Status, Summary};
 use crate::electro::cell::CellModel;
 use crate::electro::model::Cell;
-use crate::electro::tissue::{Tissue, TissueError};
+use crate::electro::tissue::{PropagationScheme, Tissue, TissueError};
 use crate::geometry::ReferenceSurface;
 use crate::output::summary::{FieldTables, NamedField};
 use crate::output::{vtk, write_atomic, write_maps, OutputError};
@@ -22,7 +22,10 @@ pub struct ElectroSummary {
     pub model: String,
     /// Reaction step (ms).
     pub dt_ms: f64,
-    /// Propagation sub-steps per reaction step, per layer.
+    /// Propagation scheme (`euler` or `rkl1`).
+    pub propagation_scheme: PropagationScheme,
+    /// Propagation operator applications per reaction step, per layer (Euler sub-steps or
+    /// RKL1 stages).
     pub substeps: BTreeMap<String, usize>,
     /// Explicit propagation limit per layer (ms).
     pub propagation_limit_ms: BTreeMap<String, f64>,
@@ -30,6 +33,9 @@ pub struct ElectroSummary {
     pub activation_threshold: f64,
     /// Fraction of nodes activated, per layer.
     pub activated_fraction: BTreeMap<String, f64>,
+    /// Fraction of the reference area activated by each time (from the activation maps):
+    /// `t_s` every 0.1 s to the end of the run, and one list per layer.
+    pub activated_area_by_time: BTreeMap<String, Vec<f64>>,
     /// Per probe: node and first activation time per layer (s; null if never).
     pub probes: BTreeMap<String, ProbeSummary>,
 }
@@ -190,13 +196,13 @@ pub(super) fn run_frozen(
     let g = surf.grid;
     for (l, layer) in tissue.layers.iter().enumerate() {
         obs.note(&format!(
-            "{} layer: {} × {} nodes, model {}, dt {} ms, {} propagation sub-steps (explicit limit {:.3e} ms)",
+            "{} layer: {} × {} nodes, model {}, dt {} ms, {} (explicit limit {:.3e} ms)",
             layer.name,
             g.n1,
             g.n2,
             layer.model.name(),
             tissue.dt,
-            tissue.n_sub[l],
+            propagation_note(tissue.scheme, tissue.n_sub[l]),
             layer.propagation_dt_limit()
         ));
     }
@@ -364,6 +370,18 @@ pub(super) fn run_frozen(
     })
 }
 
+/// How a step's propagation is done, for the log: `28 propagation sub-steps` or
+/// `one RKL1 super-step of 8 stages`.
+pub(super) fn propagation_note(scheme: PropagationScheme, n: usize) -> String {
+    match scheme {
+        PropagationScheme::Euler => format!("{n} propagation sub-steps"),
+        PropagationScheme::Rkl1 => format!(
+            "one RKL1 propagation super-step of {n} stages (= {} Euler sub-steps)",
+            n * (n + 1) / 2
+        ),
+    }
+}
+
 /// The electrical facts of a run for `summary.json`: steps, limits, activated fractions and
 /// the probes' activation times.
 pub(super) fn electro_summary(
@@ -405,6 +423,7 @@ pub(super) fn electro_summary(
             .map(|l| l.model.name().to_string())
             .unwrap_or_default(),
         dt_ms: tissue.dt,
+        propagation_scheme: tissue.scheme,
         substeps: tissue
             .layers
             .iter()
@@ -427,8 +446,40 @@ pub(super) fn electro_summary(
                 )
             })
             .collect(),
+        activated_area_by_time: activated_area_by_time(tissue, surf),
         probes: probe_summary,
     }
+}
+
+/// The area fraction (reference surface) of each layer whose activation time is ≤ t, for
+/// t = 0, 0.1, 0.2 … s up to the tissue's time.
+fn activated_area_by_time<M: CellModel>(
+    tissue: &Tissue<M>,
+    surf: &ReferenceSurface,
+) -> BTreeMap<String, Vec<f64>> {
+    let area = surf.nodal_areas();
+    let total: f64 = area.iter().sum();
+    let n = (units::to_seconds(tissue.t) / 0.1 + 1e-9).floor() as usize;
+    let times: Vec<f64> = (0..=n).map(|k| k as f64 * 0.1).collect();
+    let mut out = BTreeMap::new();
+    for l in &tissue.layers {
+        let frac = times
+            .iter()
+            .map(|&t| {
+                let t_ms = t * units::SECOND;
+                l.act
+                    .iter()
+                    .zip(&area)
+                    .filter(|(a, _)| **a <= t_ms)
+                    .map(|(_, w)| w)
+                    .sum::<f64>()
+                    / total
+            })
+            .collect();
+        out.insert(l.name.clone(), frac);
+    }
+    out.insert("t_s".into(), times);
+    out
 }
 
 /// Run a single cell (`gastrosim cell`): writes `cell.toml`, `cell.csv` (every state

@@ -10,7 +10,7 @@ use crate::electro::nagumo::{Nagumo, NagumoParams};
 use crate::electro::nonlocal::{NonlocalOperator, NonlocalParams};
 use crate::electro::single_cell::StimulusTrain;
 use crate::electro::smooth_muscle::{SmoothMuscle, SmoothMuscleParams};
-use crate::electro::tissue::{Layer, Pacemaker, Propagation, Tissue};
+use crate::electro::tissue::{Layer, Pacemaker, Propagation, PropagationScheme, Tissue};
 use crate::geometry::ReferenceSurface;
 use crate::vec3::{norm, sub, V3};
 use serde::{Deserialize, Serialize};
@@ -118,6 +118,8 @@ pub struct ElectroSpec {
     pub dt_ms: f64,
     /// Fraction of the explicit propagation limit used by each sub-step, in (0, 1].
     pub propagation_safety: f64,
+    /// Integration of the propagation: `euler` sub-steps or one `rkl1` super-step.
+    pub propagation_scheme: PropagationScheme,
     /// Electromechanical runs: re-assemble the propagation operators on the deformed surface
     /// after every mechanics step (the paper's `g/λ` feedback).
     pub stretch_feedback: bool,
@@ -150,6 +152,7 @@ impl Default for ElectroSpec {
             layers: vec![LayerName::Circular, LayerName::Longitudinal],
             dt_ms: 0.05,
             propagation_safety: 0.8,
+            propagation_scheme: PropagationScheme::Euler,
             stretch_feedback: true,
             feedback_interval_ms: 1.0,
             activation_threshold_mv: None,
@@ -465,13 +468,10 @@ impl Scenario {
             CellKind::Nagumo => 0.5,
             _ => rest + e.activation_rise_mv,
         });
-        Ok(Tissue::new(
-            layers,
-            pacemakers,
-            e.dt_ms,
-            e.propagation_safety,
-            threshold,
-        ))
+        Ok(
+            Tissue::new(layers, pacemakers, e.dt_ms, e.propagation_safety, threshold)
+                .with_scheme(e.propagation_scheme),
+        )
     }
 
     /// Probe names and nodes.
