@@ -107,8 +107,24 @@ def main(out):
     pm = probes.get("pacemaker.phi_c (mV)")
     if pm:
         row("5.2", "depolarisation at the pacemaker, φ_c max − rest (mV)", "65–70", f(max(pm) - rest, 1), "pacemaker probe", "")
-    act = s.get("electro", {}).get("activated_fraction", {})
-    row("5.2", "activated area fraction, circular / longitudinal (end of run)", "≈ 0.5 by 0.8 s (circular); a narrow anterior zone (longitudinal)", f"{act.get('circular', math.nan):.4f} / {act.get('longitudinal', math.nan):.4f}", "whole surface", "")
+    by_t = s.get("electro", {}).get("activated_area_by_time", {})
+    ts = by_t.get("t_s", [])
+
+    def area_at(layer, t):
+        vals = by_t.get(layer, [])
+        k = min(range(len(ts)), key=lambda i: abs(ts[i] - t)) if ts else None
+        return vals[k] if k is not None and k < len(vals) else math.nan
+
+    def time_to(layer, frac):
+        for t, v in zip(ts, by_t.get(layer, [])):
+            if v >= frac:
+                return t
+        return math.nan
+
+    act = {l: area_at(l, ts[-1]) for l in ("circular", "longitudinal")} if ts else {}
+    row("5.2", "activated area fraction at 0.8 s, circular / longitudinal", "≈ 0.5 (circular); a narrow anterior zone (longitudinal)", f"{area_at('circular', 0.8):.3f} / {area_at('longitudinal', 0.8):.3f}", "whole surface", "")
+    row("5.2", "activated area fraction at the end, circular / longitudinal", "—", f"{act.get('circular', math.nan):.3f} / {act.get('longitudinal', math.nan):.3f}", "whole surface", "")
+    row("5.2", "time for the circular wave to cover half of the surface (s)", "≈ 0.8", f(time_to('circular', 0.5), 1), "whole surface", "")
     v, r = extreme(env, "phi_l", 2, "pylorus")
     row("5.2", "max φ_l − rest in the pylorus over the run (mV)", "25.2", f(v - rest, 2), r, "")
     v, r = extreme(env, "phi_c", 2, "cardia")
@@ -134,7 +150,9 @@ def main(out):
     q.append(f"| circular forces exceed longitudinal ones | max T_c = {tc:.1f} vs max T_l = {tl:.1f} mN/cm (inflated); surface means {t0['(all)']['T_c'][1]:.1f} vs {t0['(all)']['T_l'][1]:.1f} | {'holds' if tc > tl else 'does not hold'} |")
     rank = sorted(((v["T_c"][2], r) for r, v in t0.items() if r != "(all)" and "T_c" in v), reverse=True)[:4]
     q.append("| the lesser-curvature body and the cardia–fundus are the most stressed | largest max T_c: " + ", ".join(f"{r} {v:.1f}" for v, r in rank) + " | see the ranking |")
-    q.append(f"| the circular-layer wave spreads faster than the longitudinal one | activated fractions {act.get('circular', math.nan):.4f} (c) vs {act.get('longitudinal', math.nan):.4f} (l) | {'not testable: no spreading' if max(act.values() or [0]) < 0.01 else ('holds' if act.get('circular', 0) > act.get('longitudinal', 0) else 'does not hold')} |")
+    c8, l8 = area_at("circular", 0.8), area_at("longitudinal", 0.8)
+    spread = max(act.values() or [0]) >= 0.01
+    q.append(f"| the circular-layer wave spreads faster than the longitudinal one | activated area at 0.8 s: {c8:.3f} (c) vs {l8:.3f} (l); at the end {act.get('circular', math.nan):.3f} vs {act.get('longitudinal', math.nan):.3f} | {'not testable: no spreading' if not spread else ('holds' if c8 > l8 else 'does not hold')} |")
     q.append("| compression / wrinkles in cardia and pylorus | most wrinkled: " + ", ".join(f"{r} {v:.2f}" for r, v in top) + " | see the list |")
 
     print("| § | quantity | paper | gastrosim | region | note |")

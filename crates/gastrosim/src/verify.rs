@@ -123,6 +123,11 @@ pub const CASES: &[Case] = &[
         run: hh1952_cable,
     },
     Case {
+        name: "electro/section-5.2-cable",
+        what: "the §5.2 tissue setting (time_scale 8, D = 120 cm²/s): exact time rescaling, resolved at 5 mm and 0.4 ms",
+        run: section_5_2_cable,
+    },
+    Case {
         name: "electro/nonlocal-fft",
         what: "the nonlocal term of eq 11 by FFT/DCT equals the direct O(N²) sum",
         run: nonlocal_fft,
@@ -395,42 +400,48 @@ fn neo_hookean_tube(case: &str) -> Result<Vec<Check>, String> {
     )])
 }
 
-/// Speed of a Nagumo front (D = k = 1, a = 0.1) on a thin tube with spacing `dz` and step
-/// `dt`, measured between t = 20 and 40.
-pub fn nagumo_speed(dz: f64, dt: f64) -> Result<f64, String> {
-    let len = 40.0;
-    let n2 = (len / dz).round() as usize + 1;
+/// A thin tube for the electrical cases: a cylinder of `radius` and `length` (cm) on an
+/// 8 × (length/dz + 1) grid, and an isotropic local propagation operator of conductivity
+/// `sigma` (mS) on it. Returns the grid, the node positions and the operator.
+pub fn tube_operator(
+    radius: f64,
+    length: f64,
+    dz: f64,
+    sigma: f64,
+) -> Result<(Grid, Vec<V3>, Propagation), String> {
+    let n2 = (length / dz).round() as usize + 1;
     let grid = Grid::new(8, n2);
-    let surf = build(
-        &Cylinder {
-            radius: 0.3,
-            length: len,
-        },
-        grid,
-        &thirds(),
-        Sides::None,
-    )
-    .map_err(|e| e.to_string())?;
+    let surf = build(&Cylinder { radius, length }, grid, &thirds(), Sides::None)
+        .map_err(|e| e.to_string())?;
     let op = SurfaceDiffusion::new(
         grid,
         &surf.x,
         Conductivity {
             fibre: FibreDirection::Along,
-            along: 1.0,
-            across: 1.0,
+            along: sigma,
+            across: sigma,
         },
     );
+    Ok((grid, surf.x, Propagation::Local(op)))
+}
+
+/// Speed of a Nagumo front (D = k = 1, a = 0.1) on a thin tube with spacing `dz` and step
+/// `dt`, measured between t = 20 and 40.
+pub fn nagumo_speed(dz: f64, dt: f64) -> Result<f64, String> {
+    let len = 40.0;
+    let (grid, x, op) = tube_operator(0.3, len, dz, 1.0)?;
+    let n2 = grid.n2;
     let mut layer = Layer::new(
         "test",
         grid,
         Nagumo {
             p: NagumoParams { k: 1.0, a: 0.1 },
         },
-        Propagation::Local(op),
+        op,
     );
-    let z: Vec<f64> = (0..n2).map(|j| surf.x[grid.idx(0, j)][2]).collect();
-    for k in 0..grid.nodes() {
-        layer.phi[k] = if surf.x[k][2] < 5.0 { 1.0 } else { 0.0 };
+    let z: Vec<f64> = (0..n2).map(|j| x[grid.idx(0, j)][2]).collect();
+    for (p, xk) in layer.phi.iter_mut().zip(&x) {
+        *p = if xk[2] < 5.0 { 1.0 } else { 0.0 };
     }
     let front = |phi: &[f64]| -> f64 {
         let mean =
@@ -453,6 +464,117 @@ pub fn nagumo_speed(dz: f64, dt: f64) -> Result<f64, String> {
         }
     }
     Ok((front(&tissue.layers[0].phi) - z1) / (t2 - t1))
+}
+
+/// Conduction velocity (cm/s) of the smooth-muscle cell with parameters `p` on a cable: a
+/// cylinder of radius 0.2 cm and length 20 cm, isotropic effective diffusivity `d_cm2_per_s`,
+/// axial spacing `dz` (cm), step `dt` (ms), the train `stim` applied to the rings within
+/// 4 cm of the start (a source must be about as wide as the front, several cm here),
+/// propagation integrated with `scheme`. The
+/// speed is the distance over the difference of the activation times (first crossing of
+/// rest + 10 mV) of the rings at z = 8 and z = 16 cm. An error if the front does not reach
+/// z = 16 cm within 4 s.
+pub fn smooth_muscle_cable_cv(
+    p: crate::electro::smooth_muscle::SmoothMuscleParams,
+    d_cm2_per_s: f64,
+    dz: f64,
+    dt: f64,
+    stim: crate::electro::single_cell::StimulusTrain,
+    scheme: crate::electro::tissue::PropagationScheme,
+) -> Result<f64, String> {
+    use crate::electro::cell::CellModel;
+    use crate::electro::smooth_muscle::SmoothMuscle;
+    let len = 20.0;
+    let d = d_cm2_per_s * 1e-3; // cm²/ms; with C_m the conductivity (mS) is D·C_m
+    let (grid, x, op) = tube_operator(0.2, len, dz, d * p.c_m)?;
+    let n2 = grid.n2;
+    let model = SmoothMuscle::new(p)?;
+    let rest = model.resting_state()[0];
+    let layer = Layer::new("cable", grid, model, op);
+    let nodes: Vec<usize> = (0..grid.nodes()).filter(|&k| x[k][2] < 4.0).collect();
+    let pm = crate::electro::tissue::Pacemaker {
+        layer: 0,
+        nodes,
+        train: stim,
+    };
+    let mut tissue = Tissue::new(vec![layer], vec![pm], dt, 0.9, rest + 10.0).with_scheme(scheme);
+    let ring = |z: f64| (z / len * (n2 - 1) as f64).round() as usize;
+    let (j1, j2) = (ring(8.0), ring(16.0));
+    let (z1, z2) = (x[grid.idx(0, j1)][2], x[grid.idx(0, j2)][2]);
+    while tissue.layers[0].act[grid.idx(0, j2)].is_nan() {
+        if tissue.t > 4000.0 {
+            return Err(format!(
+                "no propagation to z = 16 cm within 4 s (D = {d_cm2_per_s} cm²/s, dz = {dz} cm)"
+            ));
+        }
+        tissue.step().map_err(|e| e.to_string())?;
+    }
+    let act = &tissue.layers[0].act;
+    let (t1, t2) = (act[grid.idx(0, j1)], act[grid.idx(0, j2)]);
+    Ok((z2 - z1) / (t2 - t1) * 1e3)
+}
+
+/// The smooth-muscle parameters of the §5.2 tissue setting (scenarios `waves` and
+/// `electromechanical`): the calibrated cell with its membrane kinetics 8× slower and the
+/// calcium influx recalibrated for the longer spikes.
+pub fn section_5_2_cell() -> crate::electro::smooth_muscle::SmoothMuscleParams {
+    crate::electro::smooth_muscle::SmoothMuscleParams {
+        time_scale: 8.0,
+        k_ca_in: 2.1e-5,
+        ..Default::default()
+    }
+}
+
+fn section_5_2_cable(case: &str) -> Result<Vec<Check>, String> {
+    use crate::electro::single_cell::StimulusTrain;
+    let p = section_5_2_cell();
+    let s = p.time_scale;
+    let d = 120.0;
+    let stim = StimulusTrain::single(30.0 / s, 5.0 * s, 10.0);
+    use crate::electro::tissue::PropagationScheme::{Euler, Rkl1};
+    let cv = |dz: f64| smooth_muscle_cable_cv(p, d, dz, 0.4, stim, Euler);
+    let (coarse, fine) = (cv(0.5)?, cv(0.1)?);
+    // The same cable unscaled, with s·D, dt/s and the impulse s·a × d/s: time × 1/s.
+    let unscaled = crate::electro::smooth_muscle::SmoothMuscleParams {
+        time_scale: 1.0,
+        ..p
+    };
+    let one = smooth_muscle_cable_cv(
+        unscaled,
+        s * d,
+        0.5,
+        0.4 / s,
+        StimulusTrain::single(30.0, 5.0, 10.0 / s),
+        Euler,
+    )?;
+    // The scenarios' propagation: one RKL1 super-step per 0.4 ms, against the time-converged
+    // Euler cable (dt 0.05 ms, one sub-step).
+    let rkl = smooth_muscle_cable_cv(p, d, 0.5, 0.4, stim, Rkl1)?;
+    let converged = smooth_muscle_cable_cv(p, d, 0.5, 0.05, stim, Euler)?;
+    Ok(vec![
+        Check::rel(
+            case,
+            "CV (dz 0.5) vs unscaled CV(s·D)/s, cm/s",
+            one / s,
+            coarse,
+            1e-9,
+        ),
+        Check::rel(case, "CV at dz 0.5 vs dz 0.1 cm, cm/s", fine, coarse, 5e-2),
+        Check::rel(
+            case,
+            "CV (dz 0.5), RKL1 at dt 0.4 vs Euler at dt 0.05 ms",
+            converged,
+            rkl,
+            7e-2,
+        ),
+        Check::rel(
+            case,
+            "CV at dz 0.1 vs the paper's ≈ 12 cm/s",
+            12.0,
+            fine,
+            0.15,
+        ),
+    ])
 }
 
 fn nagumo_front(case: &str) -> Result<Vec<Check>, String> {

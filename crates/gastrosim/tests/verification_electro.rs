@@ -260,3 +260,151 @@ fn reduced_bidomain_with_equal_ratios_is_exactly_the_local_operator_on_the_stoma
     println!("equal ratios: bidomain vs local max relative difference {err:.2e}");
     assert!(err < 1e-12, "{err:e}");
 }
+
+/// The time scale of the smooth-muscle cell is an exact rescaling of the tissue equations:
+/// the cable with (s, D, dt, impulse a × d) is the unscaled cable with (1, s·D, dt/s,
+/// impulse s·a × d/s) with time stretched by s, so CV_s(D) = CV_1(s·D)/s to rounding.
+#[test]
+fn time_scaled_cable_is_the_unscaled_cable_with_s_times_the_diffusivity() {
+    use gastrosim::electro::single_cell::StimulusTrain;
+    use gastrosim::electro::smooth_muscle::SmoothMuscleParams;
+    use gastrosim::electro::tissue::PropagationScheme::Euler;
+    let s = 5.0;
+    let slow = SmoothMuscleParams {
+        time_scale: s,
+        ..Default::default()
+    };
+    let cv_s = gastrosim::verify::smooth_muscle_cable_cv(
+        slow,
+        75.0,
+        0.4,
+        0.4,
+        StimulusTrain::single(6.0, 25.0, 10.0),
+        Euler,
+    )
+    .unwrap();
+    let cv_1 = gastrosim::verify::smooth_muscle_cable_cv(
+        SmoothMuscleParams::default(),
+        75.0 * s,
+        0.4,
+        0.4 / s,
+        StimulusTrain::single(30.0, 5.0, 2.0),
+        Euler,
+    )
+    .unwrap();
+    let rel = (cv_s - cv_1 / s).abs() / cv_s;
+    println!(
+        "CV_5(75) = {cv_s:.6} cm/s, CV_1(375)/5 = {:.6} cm/s, rel {rel:e}",
+        cv_1 / s
+    );
+    assert!(rel < 1e-9, "{rel:e}");
+}
+
+/// Prints the cable speed of the §5.2 tissue setting against the spacing, for
+/// docs/verification.md (`cargo test --release --test verification_electro -- --ignored
+/// --nocapture section_5_2_spacing_report`).
+#[test]
+#[ignore]
+fn section_5_2_spacing_report() {
+    use gastrosim::electro::single_cell::StimulusTrain;
+    use gastrosim::electro::smooth_muscle::SmoothMuscleParams;
+    use gastrosim::electro::tissue::PropagationScheme;
+    for (s, d) in [(5.0, 75.0), (5.0, 150.0), (8.0, 120.0)] {
+        let stim = StimulusTrain::single(30.0 / s, 5.0 * s, 10.0);
+        let p = SmoothMuscleParams {
+            time_scale: s,
+            ..Default::default()
+        };
+        for dz in [0.1, 0.2, 0.4, 0.5, 0.6, 0.8] {
+            for scheme in [PropagationScheme::Euler, PropagationScheme::Rkl1] {
+                let cv = gastrosim::verify::smooth_muscle_cable_cv(p, d, dz, 0.4, stim, scheme);
+                println!("s = {s}, D = {d} cm²/s, dz = {dz} cm, {scheme:?}: CV = {cv:?} cm/s");
+            }
+        }
+    }
+    // Time refinement of the §5.2 setting at dz = 0.2 cm, both propagation schemes.
+    let p = gastrosim::verify::section_5_2_cell();
+    let stim = StimulusTrain::single(3.75, 40.0, 10.0);
+    for dt in [0.8, 0.4, 0.2, 0.1, 0.05] {
+        for scheme in [PropagationScheme::Euler, PropagationScheme::Rkl1] {
+            let cv = gastrosim::verify::smooth_muscle_cable_cv(p, 120.0, 0.2, dt, stim, scheme);
+            println!("§5.2 setting, dz = 0.2 cm, dt = {dt} ms, {scheme:?}: CV = {cv:?} cm/s");
+        }
+    }
+}
+
+/// The RKL1 super-step on pure diffusion (Nagumo with k = 0: no reaction) on a cylinder:
+/// against a reference of Euler sub-steps at 1/1000 of the explicit limit, one super-step
+/// per dt converges at first order in dt (errors 2.92e-2, 1.64e-2, 8.75e-3 for 2, 4, 8
+/// super-steps over 40 explicit limits), stays stable at 40× the explicit Euler limit, and
+/// conserves Σ A φ to round-off.
+#[test]
+fn rkl1_super_step_is_first_order_stable_and_conservative_on_pure_diffusion() {
+    use gastrosim::electro::nagumo::{Nagumo, NagumoParams};
+    use gastrosim::electro::tissue::{Layer, PropagationScheme, Tissue};
+    let tube = || gastrosim::verify::tube_operator(0.3, 4.0, 0.1, 1.0).unwrap();
+    let (grid, x, _) = tube();
+    let layer = || {
+        let mut l = Layer::new(
+            "d",
+            grid,
+            Nagumo {
+                p: NagumoParams { k: 0.0, a: 0.1 },
+            },
+            tube().2,
+        );
+        for (p, &[xx, _, z]) in l.phi.iter_mut().zip(&x) {
+            *p = (-(z - 1.5) * (z - 1.5) / 0.3).exp() + 0.2 * xx;
+        }
+        l
+    };
+    let limit = layer().propagation_dt_limit();
+    let t_end = 40.0 * limit;
+    let run = |dt: f64, scheme: PropagationScheme, safety: f64| -> Vec<f64> {
+        let mut t = Tissue::new(vec![layer()], vec![], dt, safety, 0.5).with_scheme(scheme);
+        let n = (t_end / dt).round() as usize;
+        for _ in 0..n {
+            t.step().unwrap();
+        }
+        t.layers.remove(0).phi
+    };
+    let reference = run(t_end / 4.0, PropagationScheme::Euler, 1e-3);
+    let area = SurfaceDiffusion::new(
+        grid,
+        &x,
+        Conductivity {
+            fibre: FibreDirection::Along,
+            along: 1.0,
+            across: 1.0,
+        },
+    )
+    .areas()
+    .to_vec();
+    let charge = |p: &[f64]| p.iter().zip(&area).map(|(a, b)| a * b).sum::<f64>();
+    let q0 = charge(&layer().phi);
+    let mut errs = vec![];
+    for m in [1usize, 2, 4, 8] {
+        let phi = run(t_end / m as f64, PropagationScheme::Rkl1, 0.9);
+        let e = phi
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let dq = (charge(&phi) - q0).abs() / q0.abs();
+        println!(
+            "RKL1, {m} super-step(s) over 40 Euler limits: max error {e:.3e}, charge {dq:.1e}"
+        );
+        assert!(
+            phi.iter().all(|p| p.is_finite() && p.abs() < 2.0),
+            "unstable"
+        );
+        assert!(dq < 1e-12, "charge not conserved: {dq:e}");
+        errs.push(e);
+    }
+    // One super-step over 40 limits (9 stages) is stable but pre-asymptotic; from two on
+    // the error halves with dt.
+    for w in errs[1..].windows(2) {
+        let order = (w[0] / w[1]).log2();
+        assert!((0.7..1.5).contains(&order), "order {order}: {errs:?}");
+    }
+}
