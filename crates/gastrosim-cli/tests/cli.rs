@@ -280,7 +280,9 @@ fn bad_electrical_input_gets_one_line_and_exit_code_2() {
         (&["--set", "time.mode=relax"], "time.mode"),
         (&["--set", "electro.circular.sigma_i_along_mS=-1"], "electro.circular.sigma_i_along_mS = -1"),
         (&["--set", "electro.dt_ms=100"], "electro.dt_ms = 100"),
-        (&["--set", "electro.smooth_muscle.g_na=-3"], "g_na"),
+        (&["--set", "electro.smooth_muscle.g_na=-3"], "electro.smooth_muscle.g_na = -3: must be ≥ 0"),
+        (&["--set", "electro.smooth_muscle.time_scale=0"], "electro.smooth_muscle.time_scale = 0: must be in (0, 1000]"),
+        (&["--set", "electro.propagation_scheme=\"rk4\""], "unknown variant `rk4`, expected `euler` or `rkl1`"),
     ];
     let dir = tempfile::tempdir().unwrap();
     for (extra, needle) in cases {

@@ -317,7 +317,24 @@ impl Scenario {
                 ));
             }
         }
-        let cell_err = |table: &str, msg: String| invalid(&format!("electro.{table}"), "", msg);
+        // The cell's `key = value: allowed[; …]` becomes `electro.<table>.key = value: allowed`.
+        let cell_err = |table: &str, msg: String| {
+            let mut parts = msg.split("; ");
+            let first = parts.next().unwrap_or_default();
+            let rest: Vec<&str> = parts.collect();
+            let also = if rest.is_empty() {
+                String::new()
+            } else {
+                format!(" (also: {})", rest.join("; "))
+            };
+            match first.split_once(" = ").and_then(|(k, r)| {
+                r.split_once(": ")
+                    .map(|(v, a)| (k.to_string(), v.to_string(), a.to_string()))
+            }) {
+                Some((k, v, a)) => invalid(&format!("electro.{table}.{k}"), v, a + &also),
+                None => invalid(&format!("electro.{table}"), "(the parameters)", msg),
+            }
+        };
         match e.model {
             CellKind::SmoothMuscle => e
                 .smooth_muscle
