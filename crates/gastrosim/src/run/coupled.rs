@@ -484,15 +484,7 @@ pub(super) fn run_electromechanical(
         en.total()
     };
     let t_end = resolved.time.t_end_s * units::SECOND;
-    let every = resolved.output.every_s.map(|s| s * units::SECOND);
-    let mut maps_at: Vec<f64> = resolved
-        .output
-        .maps_at_s
-        .iter()
-        .map(|s| s * units::SECOND)
-        .collect();
-    maps_at.sort_by(f64::total_cmp);
-    let mut next_map = 0;
+    let mut schedule = super::schedule::Schedule::new(&resolved.output);
     let mut pvd = vtk::PvdCollection::new(out.join("fields.pvd"));
     let mut frames = 0usize;
     let area = surf.nodal_areas();
@@ -517,9 +509,6 @@ pub(super) fn run_electromechanical(
     emit(&em, &mut pvd, &mut frames, &mut envelope, &mut regions_time)?;
     let mut probes = CoupledProbes::new(probe_nodes);
     probes.sample(&em);
-    let probe_every = resolved.output.probe_every_ms;
-    let mut next_probe = probe_every;
-    let mut next_frame = every.unwrap_or(f64::INFINITY);
     let anim_every = resolved.output.animation_every_s * units::SECOND;
     let mut next_anim = anim_every;
     if figures {
@@ -533,21 +522,18 @@ pub(super) fn run_electromechanical(
             break;
         }
         let t = em.t();
-        if t >= next_probe - 1e-9 {
+        if schedule.probe_due(t) {
             probes.sample(&em);
-            next_probe += probe_every;
         }
-        if t >= next_frame - 1e-9 {
+        if schedule.frame_due(t) {
             emit(&em, &mut pvd, &mut frames, &mut envelope, &mut regions_time)?;
             probes.inner.write(out)?;
-            next_frame += every.unwrap_or(f64::INFINITY);
         }
         if figures && t >= next_anim - 1e-9 {
             animation.push(units::to_seconds(t), &all_fields(&em, &surf).0);
             next_anim += anim_every;
         }
-        while next_map < maps_at.len() && t >= maps_at[next_map] - 1e-9 {
-            let ts = units::to_seconds(maps_at[next_map]);
+        while let Some(ts) = schedule.map_due(t) {
             let dir = out.join("maps").join(format!("t_{ts:.3}s"));
             let fields = all_fields(&em, &surf).0;
             write_maps(&dir, &surf, &fields)?;
@@ -568,7 +554,6 @@ pub(super) fn run_electromechanical(
                     }
                 }
             }
-            next_map += 1;
         }
         if last.elapsed().as_secs_f64() > 0.25 {
             last = Instant::now();

@@ -207,15 +207,7 @@ pub(super) fn run_frozen(
         ));
     }
     let t_end = resolved.time.t_end_s * units::SECOND;
-    let every = resolved.output.every_s.map(|s| s * units::SECOND);
-    let mut maps_at: Vec<f64> = resolved
-        .output
-        .maps_at_s
-        .iter()
-        .map(|s| s * units::SECOND)
-        .collect();
-    maps_at.sort_by(f64::total_cmp);
-    let mut next_map = 0;
+    let mut schedule = super::schedule::Schedule::new(&resolved.output);
     let mut pvd = vtk::PvdCollection::new(out.join("fields.pvd"));
     let mut frames = 0usize;
     if resolved.output.vtk {
@@ -231,9 +223,6 @@ pub(super) fn run_frozen(
     }
     let mut probes = Probes::new(probe_nodes, &tissue);
     probes.sample(&tissue);
-    let probe_every = resolved.output.probe_every_ms;
-    let mut next_probe = probe_every;
-    let mut next_frame = every.unwrap_or(f64::INFINITY);
     let start = Instant::now();
     let mut last = Instant::now();
     let mut failure: Option<TissueError> = None;
@@ -244,11 +233,10 @@ pub(super) fn run_frozen(
             break;
         }
         let t = tissue.t;
-        if t >= next_probe - 1e-9 {
+        if schedule.probe_due(t) {
             probes.sample(&tissue);
-            next_probe += probe_every;
         }
-        if resolved.output.vtk && t >= next_frame - 1e-9 {
+        if resolved.output.vtk && schedule.frame_due(t) {
             write_frame(
                 out,
                 &mut pvd,
@@ -259,14 +247,10 @@ pub(super) fn run_frozen(
                 units::to_seconds(t),
             )?;
             probes.write(out)?;
-            next_frame += every.unwrap_or(f64::INFINITY);
         }
-        while next_map < maps_at.len() && t >= maps_at[next_map] - 1e-9 {
-            let dir = out
-                .join("maps")
-                .join(format!("t_{:.3}s", units::to_seconds(maps_at[next_map])));
+        while let Some(ts) = schedule.map_due(t) {
+            let dir = out.join("maps").join(format!("t_{ts:.3}s"));
             write_maps(&dir, &surf, &electro_fields(&tissue))?;
-            next_map += 1;
         }
         if last.elapsed().as_secs_f64() > 0.25 {
             last = Instant::now();

@@ -12,6 +12,7 @@ use crate::vec3::{sub, V3};
 
 mod coupled;
 mod electro;
+mod schedule;
 pub use coupled::{setup_coupled, CoupledSetup, CouplingSummary, SetupFailure};
 pub use electro::{run_cell, ElectroSummary, ProbeSummary};
 use serde::Serialize;
