@@ -600,21 +600,18 @@ pub(super) fn run_electromechanical(
         .max(de.abs())
         .max(1e-300);
     let electro = electro_summary(&em.tissue, &probes.inner.names, &surf);
-    let mut units_map = BTreeMap::new();
-    for (k, u) in super::SUMMARY_UNITS.iter().copied().chain([
-        ("coupling.dt_mech_ms", "ms"),
-        ("coupling.mech_limit_ms", "ms"),
-        ("coupling.inflated_volume_ml", "mL"),
-        ("coupling.inflated_pressure_kpa", "kPa"),
-        ("coupling.max_active_mn_per_cm", "mN/cm"),
-        ("coupling.budget", "mN·cm (= 10 µJ)"),
-        ("coupling.energy_change", "mN·cm"),
-    ]) {
-        units_map.insert(k.to_string(), u.to_string());
-    }
-    for (k, u) in &tables.units {
-        units_map.insert(format!("fields.{k}"), u.clone());
-    }
+    let units_map = super::summary_units(
+        super::SUMMARY_UNITS.iter().copied().chain([
+            ("coupling.dt_mech_ms", "ms"),
+            ("coupling.mech_limit_ms", "ms"),
+            ("coupling.inflated_volume_ml", "mL"),
+            ("coupling.inflated_pressure_kpa", "kPa"),
+            ("coupling.max_active_mn_per_cm", "mN/cm"),
+            ("coupling.budget", "mN·cm (= 10 µJ)"),
+            ("coupling.energy_change", "mN·cm"),
+        ]),
+        &tables,
+    );
     let n_layers = em.tissue.layers.len();
     let summary = Summary {
         status: if finite {

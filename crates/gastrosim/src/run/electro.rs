@@ -286,19 +286,16 @@ pub(super) fn run_frozen(
     probes.write(out)?;
     let tables = FieldTables::new(&fields, &area, &surf.region, &surf.region_names);
     let electro = electro_summary(&tissue, &probes.names, &surf);
-    let mut units_map = BTreeMap::new();
-    for (k, u) in [
-        ("t_end", "s"),
-        ("wall_s", "s"),
-        ("node_steps_per_s", "1/s"),
-        ("volume_ml", "mL"),
-        ("dt_s", "s"),
-    ] {
-        units_map.insert(k.to_string(), u.to_string());
-    }
-    for (k, u) in &tables.units {
-        units_map.insert(format!("fields.{k}"), u.clone());
-    }
+    let units_map = super::summary_units(
+        [
+            ("t_end", "s"),
+            ("wall_s", "s"),
+            ("node_steps_per_s", "1/s"),
+            ("volume_ml", "mL"),
+            ("dt_s", "s"),
+        ],
+        &tables,
+    );
     let v_ref = crate::surface::enclosed_volume_grad(g, &surf.x, crate::surface::centroid(&surf.x))
         .0
         .abs();

@@ -167,6 +167,22 @@ pub(crate) const SUMMARY_UNITS: &[(&str, &str)] = &[
     ("stability_dt_s", "s"),
 ];
 
+/// The `units` map of `summary.json`: the given top-level keys, then `fields.<name>` for
+/// every field of `tables`.
+pub(crate) fn summary_units<'a>(
+    keys: impl IntoIterator<Item = (&'a str, &'a str)>,
+    tables: &FieldTables,
+) -> std::collections::BTreeMap<String, String> {
+    let mut map: std::collections::BTreeMap<String, String> = keys
+        .into_iter()
+        .map(|(k, u)| (k.to_string(), u.to_string()))
+        .collect();
+    for (k, u) in &tables.units {
+        map.insert(format!("fields.{k}"), u.clone());
+    }
+    map
+}
+
 /// Everything a finished run hands back.
 #[derive(Debug)]
 pub struct RunOutcome {
@@ -490,13 +506,7 @@ fn run_mechanics(
         &surf.region_names,
     );
     let stab: Stability = sim.stability;
-    let mut units_map = std::collections::BTreeMap::new();
-    for &(k, u) in SUMMARY_UNITS {
-        units_map.insert(k.to_string(), u.to_string());
-    }
-    for (k, u) in &tables.units {
-        units_map.insert(format!("fields.{k}"), u.clone());
-    }
+    let units_map = summary_units(SUMMARY_UNITS.iter().copied(), &tables);
     let summary = Summary {
         status,
         reason: failure.as_ref().map(|e| e.to_string()).or(reason),
