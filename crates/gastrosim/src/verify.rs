@@ -514,23 +514,43 @@ pub fn smooth_muscle_cable_cv(
     Ok((z2 - z1) / (t2 - t1) * 1e3)
 }
 
-/// The smooth-muscle parameters of the §5.2 tissue setting (scenarios `waves` and
-/// `electromechanical`): the calibrated cell with its membrane kinetics 8× slower and the
-/// calcium influx recalibrated for the longer spikes.
-pub fn section_5_2_cell() -> crate::electro::smooth_muscle::SmoothMuscleParams {
-    crate::electro::smooth_muscle::SmoothMuscleParams {
-        time_scale: 8.0,
-        k_ca_in: 2.1e-5,
-        ..Default::default()
-    }
+/// The §5.2 tissue setting as the built-in `electromechanical` scenario has it: the cell
+/// parameters, the effective along-fibre diffusivity of the circular layer (cm²/s,
+/// σ_iσ_o/((σ_i + σ_o) C_m)) and the pacemaker impulse (one pulse of the first pacemaker,
+/// from t = 10 ms).
+pub fn section_5_2_setting() -> Result<
+    (
+        crate::electro::smooth_muscle::SmoothMuscleParams,
+        f64,
+        crate::electro::single_cell::StimulusTrain,
+    ),
+    String,
+> {
+    let scn = Scenario::builtin("electromechanical", &[]).map_err(|e| e.to_string())?;
+    let e = scn
+        .electro
+        .as_ref()
+        .ok_or("the electromechanical scenario has no [electro]")?;
+    let p = e.smooth_muscle;
+    let c = &e.circular;
+    let sigma = c.sigma_i_along * c.sigma_o_along / (c.sigma_i_along + c.sigma_o_along);
+    let d = sigma / p.c_m * 1e3; // mS/µF = 1/ms → cm²/ms; × 1e3 → cm²/s
+    let pm = scn
+        .pacemakers
+        .first()
+        .ok_or("the electromechanical scenario has no pacemaker")?;
+    let stim = crate::electro::single_cell::StimulusTrain::single(
+        pm.amplitude_ua_per_cm2,
+        pm.duration_ms,
+        10.0,
+    );
+    Ok((p, d, stim))
 }
 
 fn section_5_2_cable(case: &str) -> Result<Vec<Check>, String> {
     use crate::electro::single_cell::StimulusTrain;
-    let p = section_5_2_cell();
+    let (p, d, stim) = section_5_2_setting()?;
     let s = p.time_scale;
-    let d = 120.0;
-    let stim = StimulusTrain::single(30.0 / s, 5.0 * s, 10.0);
     use crate::electro::tissue::PropagationScheme::{Euler, Rkl1};
     let cv = |dz: f64| smooth_muscle_cable_cv(p, d, dz, 0.4, stim, Euler);
     let (coarse, fine) = (cv(0.5)?, cv(0.1)?);
@@ -544,7 +564,7 @@ fn section_5_2_cable(case: &str) -> Result<Vec<Check>, String> {
         s * d,
         0.5,
         0.4 / s,
-        StimulusTrain::single(30.0, 5.0, 10.0 / s),
+        StimulusTrain::single(s * stim.amplitude, stim.duration / s, stim.start / s),
         Euler,
     )?;
     // The scenarios' propagation: one RKL1 super-step per 0.4 ms, against the time-converged

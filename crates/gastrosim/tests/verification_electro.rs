@@ -323,11 +323,10 @@ fn section_5_2_spacing_report() {
         }
     }
     // Time refinement of the §5.2 setting at dz = 0.2 cm, both propagation schemes.
-    let p = gastrosim::verify::section_5_2_cell();
-    let stim = StimulusTrain::single(3.75, 40.0, 10.0);
+    let (p, d, stim) = gastrosim::verify::section_5_2_setting().unwrap();
     for dt in [0.8, 0.4, 0.2, 0.1, 0.05] {
         for scheme in [PropagationScheme::Euler, PropagationScheme::Rkl1] {
-            let cv = gastrosim::verify::smooth_muscle_cable_cv(p, 120.0, 0.2, dt, stim, scheme);
+            let cv = gastrosim::verify::smooth_muscle_cable_cv(p, d, 0.2, dt, stim, scheme);
             println!("§5.2 setting, dz = 0.2 cm, dt = {dt} ms, {scheme:?}: CV = {cv:?} cm/s");
         }
     }
