@@ -232,18 +232,32 @@ fn run_cmd(
                     c.inflated_volume_ml,
                     c.inflated_pressure_kpa
                 );
+                let per = if c.mech_steps_per_macro_step > 1 {
+                    format!(
+                        "{} mechanics steps per electrical step",
+                        c.mech_steps_per_macro_step
+                    )
+                } else {
+                    format!("{} electrical steps each", c.ep_steps_per_mech_step)
+                };
                 println!(
-                    "coupled     mechanics dt {:.3} ms (elastic limit {:.3} ms), {} electrical steps each; final {:.1} mL at {:.4} kPa",
-                    c.dt_mech_ms, c.mech_limit_ms, c.ep_steps_per_mech_step, s.volume_ml, s.pressure_kpa
+                    "coupled     mechanics dt {:.3} ms (elastic limit {:.3} ms at the start), {per}, halved {} times; final {:.1} mL at {:.4} kPa",
+                    c.dt_mech_ms, c.mech_limit_ms, c.mech_step_halvings, s.volume_ml, s.pressure_kpa
                 );
                 println!(
                     "active      max T^a_c {:.3} mN/cm, max T^a_l {:.3} mN/cm",
                     c.max_active_mn_per_cm[0], c.max_active_mn_per_cm[1]
                 );
                 println!(
-                    "energy      W_active {:.4e}, dissipation {:.4e}, ΔE {:.4e} mN·cm; balance residual {:.2e}",
-                    c.budget.active_work, c.budget.dissipation, c.energy_change, c.energy_balance_residual
+                    "energy      W_active {:.4e}, dissipation {:.4e} (kinetic loss {:.4e}), ΔE {:.4e} mN·cm; balance residual {:.2e}",
+                    c.budget.active_work, c.budget.dissipation, c.budget.kinetic_loss, c.energy_change, c.energy_balance_residual
                 );
+                if c.energy_balance_residual > 0.1 {
+                    println!(
+                        "WARNING     the energy balance does not close (residual {:.2}): this run does not resolve the model at this grid and step; see docs/verification.md, \"Well-posedness of the contracting membrane\"",
+                        c.energy_balance_residual
+                    );
+                }
             }
             println!(
                 "{:<10} {:>10} {:>10} {:>10}  unit",

@@ -52,6 +52,67 @@ impl Default for ActiveLaw {
     }
 }
 
+/// The active force–length relation: the active nominal force of a fibre at stretch `λ` is
+/// `T^a([Ca²⁺]) f(λ)` with the parabola `f(λ) = max(0, 1 − ((λ − λ_opt)/w)²)` (1 when
+/// `w = 0`, the paper's length-independent force). It enters the forces through the
+/// potential `Σ_q w_q T^a G(λ)` with `G' = f`: `G(λ) = w (u − u³/3)` for `u = (λ − λ_opt)/w`
+/// clipped to `[−1, 1]` (and `G(λ) = λ` when off), so the work of the active forces over a
+/// step with frozen `T^a([Ca²⁺])` is the drop of that potential, whatever `w`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ForceLength {
+    /// Half-width `w` of the parabola (1); 0 = off.
+    pub width: f64,
+    /// Stretch of the largest force `λ_opt` (1).
+    pub lambda_opt: f64,
+}
+
+impl ForceLength {
+    /// The paper's length-independent active force.
+    pub const OFF: ForceLength = ForceLength {
+        width: 0.0,
+        lambda_opt: 1.0,
+    };
+    /// Whether the relation is on.
+    #[inline(always)]
+    pub fn is_on(&self) -> bool {
+        self.width > 0.0
+    }
+    /// `f(λ)`.
+    #[inline(always)]
+    pub fn factor(&self, lambda: f64) -> f64 {
+        if self.is_on() {
+            let u = (lambda - self.lambda_opt) / self.width;
+            (1.0 - u * u).max(0.0)
+        } else {
+            1.0
+        }
+    }
+    /// `f'(λ)` (0 outside the support).
+    #[inline(always)]
+    pub fn slope(&self, lambda: f64) -> f64 {
+        if self.is_on() {
+            let u = (lambda - self.lambda_opt) / self.width;
+            if u.abs() < 1.0 {
+                -2.0 * u / self.width
+            } else {
+                0.0
+            }
+        } else {
+            0.0
+        }
+    }
+    /// The potential `G(λ)` with `G' = f`.
+    #[inline(always)]
+    pub fn potential(&self, lambda: f64) -> f64 {
+        if self.is_on() {
+            let u = ((lambda - self.lambda_opt) / self.width).clamp(-1.0, 1.0);
+            self.width * (u - u * u * u / 3.0)
+        } else {
+            lambda
+        }
+    }
+}
+
 impl ActiveLaw {
     #[inline(always)]
     fn poly(&self, c: f64) -> f64 {
@@ -69,11 +130,13 @@ impl ActiveLaw {
     /// The length–tension factor at fibre stretch `lambda` (1 when switched off).
     #[inline]
     pub fn length_tension(&self, lambda: f64) -> f64 {
-        if self.length_tension_width > 0.0 {
-            let u = (lambda - self.lambda_opt) / self.length_tension_width;
-            (1.0 - u * u).max(0.0)
-        } else {
-            1.0
+        self.force_length().factor(lambda)
+    }
+    /// The force–length relation of the active force (off when the width is 0).
+    pub fn force_length(&self) -> ForceLength {
+        ForceLength {
+            width: self.length_tension_width,
+            lambda_opt: self.lambda_opt,
         }
     }
     /// The plateau `max T^a` (mN/cm).
@@ -166,6 +229,24 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("must not decrease"));
+    }
+
+    /// `G' = f` and `f' = slope` by central differences, inside and outside the support.
+    #[test]
+    fn force_length_potential_and_slope_are_the_derivatives() {
+        let fl = ForceLength {
+            width: 0.4,
+            lambda_opt: 1.2,
+        };
+        let h = 1e-6;
+        for lambda in [0.5, 0.81, 0.9, 1.0, 1.15, 1.2, 1.3, 1.55, 1.7] {
+            let dg = (fl.potential(lambda + h) - fl.potential(lambda - h)) / (2.0 * h);
+            assert!((dg - fl.factor(lambda)).abs() < 1e-8, "G' at {lambda}");
+            let df = (fl.factor(lambda + h) - fl.factor(lambda - h)) / (2.0 * h);
+            assert!((df - fl.slope(lambda)).abs() < 1e-6, "f' at {lambda}");
+        }
+        assert_eq!(ForceLength::OFF.potential(1.3), 1.3);
+        assert_eq!(ForceLength::OFF.factor(0.2), 1.0);
     }
 
     #[test]

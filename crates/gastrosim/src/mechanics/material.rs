@@ -107,6 +107,9 @@ pub struct MaterialParams {
     pub rho0_g_per_cm2: f64,
     /// Viscosity k of eq 1 (mN·s/cm); converted to internal units where the membrane is built.
     pub k_mn_s_per_cm: f64,
+    /// Wall thickness for the bending stiffness (cm; [`super::bending`]); 0 = none, the
+    /// paper's pure membrane.
+    pub wall_thickness_cm: f64,
 }
 
 impl Default for MaterialParams {
@@ -126,6 +129,7 @@ impl Default for MaterialParams {
             wrinkling: Wrinkling::TensionField,
             rho0_g_per_cm2: 0.3,
             k_mn_s_per_cm: 20.0,
+            wall_thickness_cm: 0.0,
         }
     }
 }
@@ -159,6 +163,12 @@ impl MaterialParams {
                 self.k_mn_s_per_cm,
                 self.k_mn_s_per_cm >= 0.0,
                 "must be finite and ≥ 0",
+            )
+            .require(
+                "wall_thickness_cm",
+                self.wall_thickness_cm,
+                (0.0..=2.0).contains(&self.wall_thickness_cm),
+                "must be in [0, 2] cm (0 = no bending stiffness)",
             );
         c.finish()?;
         let mut c = Checks::new();

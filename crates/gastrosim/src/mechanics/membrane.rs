@@ -1,7 +1,8 @@
 //! The membrane operator: reference data and parameters (no state), the nodal forces of a
 //! configuration and its diagnostic fields.
 
-use super::{Kinematics, Law, LawEval, MembraneLaw, Pressure};
+use super::bending::BendCentre;
+use super::{Bending, ForceLength, Kinematics, Law, LawEval, MembraneLaw, Pressure};
 use crate::geometry::ReferenceSurface;
 use crate::grid::Grid;
 use crate::surface::{self, cell_edges, quad_volume_grad, RefCorner, CORNER_EDGES};
@@ -42,10 +43,15 @@ pub struct Membrane {
     pub end_axis: [V3; 2],
     /// Pressure law.
     pub pressure: Pressure,
+    /// The force–length relation of the active forces ([`ForceLength::OFF`]: the paper's).
+    pub force_length: ForceLength,
+    /// The bending stiffness of the wall (`None`: the paper's pure membrane).
+    pub bending: Option<Bending>,
 }
 
-/// Active fibre forces `[T^a_c, T^a_l]` per node (mN/cm per reference length, eq 7), or
-/// `None` for a passive membrane.
+/// Active fibre forces `[T^a_c, T^a_l]` per node (mN/cm per reference length, eq 7, at the
+/// optimal length: the membrane multiplies them by its [`ForceLength`] factor at each
+/// quadrature point), or `None` for a passive membrane.
 pub type Active<'a> = Option<&'a [[f64; 2]]>;
 
 /// Scratch buffers of the force evaluation (allocated once, reused every step).
@@ -59,6 +65,8 @@ pub struct Workspace {
     pub force: Vec<V3>,
     /// Per cell row: `[elastic energy, volume, active potential]`.
     row: Vec<[f64; 3]>,
+    /// The bending centres (sized on the first evaluation with bending).
+    bend: Vec<BendCentre>,
 }
 
 impl Workspace {
@@ -70,6 +78,7 @@ impl Workspace {
             dv: vec![[0.0; 3]; n],
             force: vec![[0.0; 3]; n],
             row: vec![[0.0; 3]; grid.n2 - 1],
+            bend: Vec::new(),
         }
     }
 }
@@ -84,8 +93,9 @@ pub struct ForceInfo {
     /// Elastic energy (mN·cm).
     pub elastic_energy: f64,
     /// Potential of the active forces at their current values,
-    /// `Φ_a = Σ_q w_q (T^a_c λ_c + T^a_l λ_l)` (mN·cm): the active force is `−∂Φ_a/∂x` at
-    /// fixed `T^a`, so the work of the active forces over a step with frozen `T^a` is `−ΔΦ_a`.
+    /// `Φ_a = Σ_q w_q (T^a_c G(λ_c) + T^a_l G(λ_l))` (mN·cm, `G` of the [`ForceLength`];
+    /// `G(λ) = λ` without it): the active force is `−∂Φ_a/∂x` at fixed `T^a`, so the work of
+    /// the active forces over a step with frozen `T^a` is `−ΔΦ_a`.
     pub active_potential: f64,
 }
 
@@ -96,6 +106,8 @@ pub struct CornerState {
     pub law: LawEval,
     /// Fibre stretches `(λ_c, λ_l)`.
     pub lambda: [f64; 2],
+    /// The viscous parts `k λ̇_α` of the nominal fibre forces (mN/cm; 0 without velocities).
+    pub viscous: [f64; 2],
 }
 
 impl CornerState {
@@ -110,8 +122,10 @@ impl CornerState {
 }
 
 /// Evaluate one corner: metric from its edges `c` (circumferential) and `l` (longitudinal),
-/// the law, and the viscous term `k λ̇` from the edge velocities (`None` = no viscosity).
+/// the law, the active forces `active · f(λ)` of the force–length relation `fl`, and the
+/// viscous term `k λ̇` from the edge velocities (`None` = no viscosity).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub fn eval_corner(
     law: &Law,
     k: f64,
@@ -120,16 +134,27 @@ pub fn eval_corner(
     l: V3,
     vel: Option<(V3, V3)>,
     active: [f64; 2],
+    fl: ForceLength,
 ) -> CornerState {
     let kin = Kinematics::new([dot(c, c), dot(l, l), dot(c, l)], r);
     let mut e = law.eval(&kin, r);
     let [lc, ll] = kin.lambda;
-    // Extra nominal fibre forces T (viscous k λ̇, active T^a) enter S^αα as T/(2 λ_α A_αα).
-    let (mut tc, mut tl) = (active[0], active[1]);
+    // Extra nominal fibre forces T (viscous k λ̇, active T^a f(λ)) enter S^αα as
+    // T/(2 λ_α A_αα).
+    let (mut tc, mut tl) = if fl.is_on() {
+        (active[0] * fl.factor(lc), active[1] * fl.factor(ll))
+    } else {
+        (active[0], active[1])
+    };
+    let mut viscous = [0.0; 2];
     if let Some((cd, ld)) = vel {
         // λ̇_c = (c·ċ)/(λ_c A11).
-        tc += k * dot(c, cd) * r.inv_a11 / lc;
-        tl += k * dot(l, ld) * r.inv_a22 / ll;
+        viscous = [
+            k * dot(c, cd) * r.inv_a11 / lc,
+            k * dot(l, ld) * r.inv_a22 / ll,
+        ];
+        tc += viscous[0];
+        tl += viscous[1];
     }
     if tc != 0.0 || tl != 0.0 {
         e.s[0] += 0.5 * tc * r.inv_a11 / lc;
@@ -138,6 +163,7 @@ pub fn eval_corner(
     CornerState {
         law: e,
         lambda: kin.lambda,
+        viscous,
     }
 }
 
@@ -170,6 +196,8 @@ impl Membrane {
             ends,
             end_axis: surf.end_axis,
             pressure,
+            force_length: ForceLength::OFF,
+            bending: None,
         }
     }
 
@@ -213,7 +241,7 @@ impl Membrane {
         }
     }
 
-    /// Elastic energy of configuration `x` (mN·cm), serially.
+    /// Elastic energy of configuration `x` (mN·cm: membrane and bending), serially.
     pub fn elastic_energy(&self, x: &[V3]) -> f64 {
         let g = self.grid;
         let mut e = 0.0;
@@ -231,7 +259,7 @@ impl Membrane {
                 }
             }
         }
-        e
+        e + self.bending.as_ref().map_or(0.0, |b| b.energy(x))
     }
 
     /// Evaluate all nodal forces at positions `x`, velocities `v` (for the viscous term;
@@ -284,6 +312,9 @@ impl Membrane {
             elastic += r[0];
             volume += r[1];
             active += r[2];
+        }
+        if let Some(b) = &self.bending {
+            elastic += b.add_forces(x, &mut ws.f_el, &mut ws.bend);
         }
         // End caps (serial: one ring each).
         for start in [true, false] {
@@ -342,10 +373,13 @@ impl Membrane {
                     l,
                     ev.map(|ev| (ev[ci], ev[2 + li])),
                     act,
+                    self.force_length,
                 );
                 let w = 0.25 * r.sqrt_a;
                 energy += w * cs.law.w;
-                active_pot += w * (act[0] * cs.lambda[0] + act[1] * cs.lambda[1]);
+                let fl = &self.force_length;
+                active_pot +=
+                    w * (act[0] * fl.potential(cs.lambda[0]) + act[1] * fl.potential(cs.lambda[1]));
                 let s = cs.law.s;
                 add_to(
                     &mut ge[ci],
@@ -395,16 +429,17 @@ impl Membrane {
         }
     }
 
-    /// The active potential `Φ_a = Σ_q w_q (T^a_c λ_c + T^a_l λ_l)` at `x` with the active
-    /// forces `active` (mN·cm; 0 when passive). Serial, no allocation.
+    /// The active potential `Φ_a = Σ_q w_q (T^a_c G(λ_c) + T^a_l G(λ_l))` at `x` with the
+    /// active forces `active` (mN·cm; 0 when passive). Serial, no allocation.
     pub fn active_potential(&self, x: &[V3], active: Active) -> f64 {
         let Some(act) = active else {
             return 0.0;
         };
         let mut s = 0.0;
+        let fl = self.force_length;
         self.for_each_corner_stretch(x, |k, r, lc, ll| {
             let a = act[k];
-            s += 0.25 * r.sqrt_a * (a[0] * lc + a[1] * ll);
+            s += 0.25 * r.sqrt_a * (a[0] * fl.potential(lc) + a[1] * fl.potential(ll));
         });
         s
     }
@@ -441,6 +476,9 @@ pub struct NodeFields {
     pub t_cur_c: Vec<f64>,
     /// Longitudinal force per current length (mN/cm).
     pub t_cur_l: Vec<f64>,
+    /// The viscous parts `[k λ̇_c, k λ̇_l]` of the nominal forces (mN/cm), when the fields
+    /// were evaluated with velocities.
+    pub viscous: Option<[Vec<f64>; 2]>,
     /// 1 where at least half of the node's corners are wrinkled.
     pub wrinkled: Vec<i32>,
     /// Reference-area fraction of wrinkled corners over the whole surface.
@@ -452,7 +490,7 @@ impl Membrane {
     pub fn node_fields(&self, x: &[V3], v: Option<&[V3]>, active: Active) -> NodeFields {
         let g = self.grid;
         let n = g.nodes();
-        let mut acc = vec![[0.0f64; 8]; n]; // lc, ll, Tc, Tl, tc, tl, wrinkled, count
+        let mut acc = vec![[0.0f64; 10]; n]; // lc, ll, Tc, Tl, tc, tl, wrinkled, count, Tv_c, Tv_l
         let k = if v.is_some() { self.viscosity } else { 0.0 };
         let mut wr_area = 0.0;
         let mut tot_area = 0.0;
@@ -472,6 +510,7 @@ impl Membrane {
                         e[2 + li],
                         ev.map(|ev| (ev[ci], ev[2 + li])),
                         act,
+                        self.force_length,
                     );
                     let t = cs.nominal(r);
                     let a = &mut acc[nodes[surface::CORNER_NODE[q]]];
@@ -487,6 +526,8 @@ impl Membrane {
                     a[5] += t[1] * cs.lambda[1] / jac;
                     a[6] += cs.law.wrinkled as u8 as f64;
                     a[7] += 1.0;
+                    a[8] += cs.viscous[0];
+                    a[9] += cs.viscous[1];
                     tot_area += r.sqrt_a;
                     if cs.law.wrinkled {
                         wr_area += r.sqrt_a;
@@ -502,6 +543,7 @@ impl Membrane {
             t_nom_l: col(3),
             t_cur_c: col(4),
             t_cur_l: col(5),
+            viscous: v.map(|_| [col(8), col(9)]),
             wrinkled: acc.iter().map(|a| (a[6] >= 0.5 * a[7]) as i32).collect(),
             wrinkled_fraction: if tot_area > 0.0 {
                 wr_area / tot_area

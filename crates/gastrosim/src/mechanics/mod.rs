@@ -11,6 +11,7 @@
 //! of eq 1 are `T_α = ∂(ρ0W)/∂λ_α + k λ̇_α (+ T^a_α later)`, per unit reference length.
 
 pub mod active;
+pub mod bending;
 pub mod material;
 mod membrane;
 pub mod pressure;
@@ -18,7 +19,8 @@ pub mod stepper;
 pub mod stiffness;
 pub mod viscous;
 
-pub use active::ActiveLaw;
+pub use active::{ActiveLaw, ForceLength};
+pub use bending::Bending;
 pub use material::{
     Kinematics, Law, LawEval, LawKind, MaterialParams, MembraneLaw, Miftahof, NeoHookean, Wrinkling,
 };

@@ -11,7 +11,7 @@
 //! is a mechanism. The antisymmetric part (non-zero only for a non-conservative load) is
 //! reported as a norm.
 
-use super::Membrane;
+use super::{Membrane, MembraneStepper};
 use crate::grid::Grid;
 use crate::vec3::{dot, V3};
 
@@ -125,6 +125,26 @@ pub fn spectrum(
         modes,
         asymmetry,
     })
+}
+
+/// Relax `s` (in [`super::Mode::Relax`]) under the active forces `ta` from its current
+/// positions, at rest, to the equilibrium residual `tol`: `Some(steps)` at equilibrium,
+/// `None` when it collapses (some λ_c below 0.5, checked every 500 steps), fails, or does not
+/// settle within `max_steps`. The step of a load continuation.
+pub fn settle(s: &mut MembraneStepper, ta: &[[f64; 2]], tol: f64, max_steps: u64) -> Option<u64> {
+    s.set_active(ta);
+    let x = s.positions().to_vec();
+    s.place(&x, 0.0);
+    for k in 1..=max_steps {
+        s.step().ok()?;
+        if k % 10 == 0 && s.update_residual() < tol {
+            return Some(k);
+        }
+        if k % 500 == 0 && s.node_fields().lambda_c.iter().any(|&l| l < 0.5) {
+            return None;
+        }
+    }
+    None
 }
 
 /// How a mode varies between neighbouring nodes: the correlation

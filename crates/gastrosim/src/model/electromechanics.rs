@@ -19,8 +19,12 @@
 //!
 //! The splitting is first order in `Δ` (Lie); the measured order is in
 //! `docs/verification.md`. The mechanics step is limited by the elastic stability limit only
-//! (measured by power iteration, re-measured every `recheck_every` macro steps; `n_ep` is
-//! lowered if the limit falls).
+//! (measured by power iteration, re-measured every `recheck_every` macro steps; the step is
+//! lowered if the limit falls, by fewer tissue steps or more mechanics steps per macro
+//! step, [`macro_step`]). At the same checks the step is halved when the energy balance of
+//! the window since the last check does not close: `|ΔE − W_active + D|` above half of the
+//! largest of the three (a resolved run closes it to a few percent; a mode the explicit
+//! step cannot follow feeds energy the balance does not account for).
 
 use super::fields::{
     check_layers, layer_quantities, layer_values, membrane_quantities, membrane_values,
@@ -67,8 +71,11 @@ pub struct Electromechanics {
     stepper: MembraneStepper,
     tissue: Tissue<Cell>,
     active: ActiveLaw,
-    /// Tissue steps per mechanics step.
+    /// Tissue steps per macro step.
     n_ep: usize,
+    /// Mechanics steps per macro step (more than 1 only when the measured elastic limit is
+    /// below one tissue step).
+    n_mech: usize,
     /// Re-assemble the propagation operators on the deformed surface (the paper's
     /// mechano-electric feedback).
     feedback: bool,
@@ -94,6 +101,36 @@ pub struct Electromechanics {
     start_limit: f64,
     /// Kinetic + elastic + pressure energy at the start (mN·cm).
     e0: f64,
+    /// `[energy, active work, dissipation]` at the last check (mN·cm).
+    checked: [f64; 3],
+    /// Times the step was halved for unresolved velocities.
+    halvings: u64,
+}
+
+/// The macro step for a wanted mechanics step `want` and the tissue step `dt_ep` (ms):
+/// `(n_ep, n_mech)` with the mechanics step `n_ep · dt_ep / n_mech ≤ want`. Either
+/// `n_ep = ⌊want / dt_ep⌋ ≥ 1` tissue steps per mechanics step, or, when the wanted step is
+/// below one tissue step, one tissue step and `n_mech = ⌈dt_ep / want⌉` mechanics steps.
+pub fn macro_step(want: f64, dt_ep: f64) -> (usize, usize) {
+    let n_ep = ((want / dt_ep).floor() as usize).max(1);
+    // (The slack absorbs the rounding of n_ep · dt_ep ≤ want.)
+    let n_mech = ((n_ep as f64 * dt_ep / want - 1e-12).ceil() as usize).max(1);
+    (n_ep, n_mech)
+}
+
+/// The most mechanics steps per macro step the halving of unresolved steps goes to.
+const MAX_MECH_STEPS: usize = 64;
+
+/// The relative energy imbalance of a window between two checks above which the mechanics
+/// step is halved.
+const WINDOW_IMBALANCE: f64 = 0.5;
+
+/// Whether the energy balance of a window does not close: `|ΔE − W + D|` above
+/// [`WINDOW_IMBALANCE`] × the largest of `|ΔE|`, `|W|`, `D`, when that is above `floor`
+/// (mN·cm; a window at rest proves nothing).
+pub fn window_unresolved(de: f64, w: f64, d: f64, floor: f64) -> bool {
+    let scale = de.abs().max(w.abs()).max(d.abs());
+    scale > floor && (de - w + d).abs() > WINDOW_IMBALANCE * scale
 }
 
 /// How the coupled model is set up: the lumen, the step and the feedback.
@@ -115,9 +152,10 @@ pub struct CouplingParams {
 
 impl Electromechanics {
     /// Couple an inflated membrane and a tissue at rest. The stepper starts a new phase in
-    /// [`Mode::Viscous`] with its clock at 0 and the lumen of `p.pressure`; the mechanics step
-    /// is `n_ep · dt_ep` with `n_ep = ⌊dt_mech / dt_ep⌋ ≥ 1`, where `dt_mech` is the
-    /// requested step or `safety` × the measured limit. `reference` are the reference
+    /// [`Mode::Viscous`] with its clock at 0 and the lumen of `p.pressure`. A macro step is
+    /// `n_ep` tissue steps and `n_mech` mechanics steps of the same total length (see
+    /// [`macro_step`]) for the wanted mechanics step, the requested one or `safety` × the
+    /// measured limit: the mechanics step never exceeds it. `reference` are the reference
     /// positions (cm).
     pub fn new(
         mut stepper: MembraneStepper,
@@ -126,6 +164,7 @@ impl Electromechanics {
         reference: Vec<V3>,
     ) -> Result<Self, CouplingError> {
         stepper.set_pressure(p.pressure);
+        stepper.set_force_length(p.active.force_length());
         stepper.begin_phase(Mode::Viscous, p.safety);
         let st = stepper.stability();
         let limit = st.dt_max;
@@ -145,8 +184,8 @@ impl Electromechanics {
         };
         // The coupling owns the step: keep it fixed between its own re-measurements.
         let dt_ep = tissue.dt();
-        let n_ep = ((want / dt_ep).floor() as usize).max(1);
-        stepper.set_fixed_step(n_ep as f64 * dt_ep);
+        let (n_ep, n_mech) = macro_step(want, dt_ep);
+        stepper.set_fixed_step(n_ep as f64 * dt_ep / n_mech as f64);
         let n = stepper.membrane().grid.nodes();
         let mut ca_of = [None, None];
         for (l, layer) in tissue.layers().iter().enumerate() {
@@ -156,6 +195,7 @@ impl Electromechanics {
         let mut em = Self {
             active: p.active,
             n_ep,
+            n_mech,
             feedback: p.feedback,
             feedback_every: ((p.feedback_interval / (n_ep as f64 * dt_ep)).round() as u64).max(1),
             safety: p.safety,
@@ -169,6 +209,8 @@ impl Electromechanics {
             reference,
             start_limit: limit,
             e0,
+            checked: [e0, 0.0, 0.0],
+            halvings: 0,
             stepper,
             tissue,
         };
@@ -195,9 +237,19 @@ impl Electromechanics {
         self.stepper.dt()
     }
 
-    /// Electrical steps per mechanics step.
+    /// Electrical steps per macro step.
     pub fn ep_steps_per_mech_step(&self) -> usize {
         self.n_ep
+    }
+
+    /// Mechanics steps per macro step (1 unless the elastic limit is below a tissue step).
+    pub fn mech_steps_per_macro_step(&self) -> usize {
+        self.n_mech
+    }
+
+    /// Times the mechanics step was halved because the velocities were not resolved.
+    pub fn step_halvings(&self) -> u64 {
+        self.halvings
     }
 
     /// The measured elastic limit at the start of the coupled phase (ms).
@@ -230,9 +282,28 @@ impl Electromechanics {
         self.tissue.time()
     }
 
-    /// The current active forces `[T^a_c, T^a_l]` per node (mN/cm).
+    /// The current calcium-activated forces `[T^a_c([Ca²⁺]), T^a_l([Ca²⁺])]` per node
+    /// (mN/cm, eq 7 at the optimal length; the membrane applies the force–length factor).
     pub fn active_forces(&self) -> &[[f64; 2]] {
         &self.ta
+    }
+
+    /// The active forces the membrane applies, `T^a([Ca²⁺]) f(λ)` per node at the nodal
+    /// fibre stretches (mN/cm): the outputs' `Ta_c`, `Ta_l`.
+    pub fn applied_active_forces(&self) -> Vec<[f64; 2]> {
+        let fl = self.stepper.membrane().force_length;
+        if !fl.is_on() {
+            return self.ta.clone();
+        }
+        let mut stretch = vec![[1.0; 2]; self.ta.len()];
+        self.stepper
+            .membrane()
+            .node_stretches(self.stepper.positions(), &mut stretch);
+        self.ta
+            .iter()
+            .zip(&stretch)
+            .map(|(t, l)| [t[0] * fl.factor(l[0]), t[1] * fl.factor(l[1])])
+            .collect()
     }
 
     /// Re-assemble the propagation operators on the current positions.
@@ -242,10 +313,12 @@ impl Electromechanics {
         self.tissue.update_geometry(&self.x_feedback);
     }
 
-    /// Compute `T^a` from the tissue's calcium into `self.ta`.
+    /// Compute `T^a([Ca²⁺])` from the tissue's calcium into `self.ta`, and the largest
+    /// applied active forces (with the force–length factor at the nodal stretches).
     fn compute_active(&mut self) -> Result<(), CouplingError> {
         let law = self.active;
-        if law.length_tension_width > 0.0 {
+        let fl = self.stepper.membrane().force_length;
+        if fl.is_on() {
             self.stepper
                 .membrane()
                 .node_stretches(self.stepper.positions(), &mut self.stretch);
@@ -258,7 +331,7 @@ impl Electromechanics {
             let layer = &self.tissue.layers()[l];
             for (k, t) in self.ta.iter_mut().enumerate() {
                 let c = layer.state_at(v, k);
-                let ta = law.tension(c) * law.length_tension(self.stretch[k][slot]);
+                let ta = law.tension(c);
                 if !ta.is_finite() {
                     let (i, j) = self.stepper.membrane().grid.ij(k);
                     return Err(CouplingError::Active {
@@ -271,22 +344,37 @@ impl Electromechanics {
                     });
                 }
                 t[slot] = ta;
-                if ta > self.max_active[slot] {
-                    self.max_active[slot] = ta;
+                let applied = ta * fl.factor(self.stretch[k][slot]);
+                if applied > self.max_active[slot] {
+                    self.max_active[slot] = applied;
                 }
             }
         }
         Ok(())
     }
 
-    /// Advance one macro step (`n_ep` tissue steps and one mechanics step).
+    /// Advance one macro step (`n_ep` tissue steps, then `n_mech` mechanics steps; the new
+    /// active forces take effect at the end of the first).
     pub fn step(&mut self) -> Result<(), CouplingError> {
         if self.steps > 0 && self.steps.is_multiple_of(self.recheck_every) {
             let st = self.stepper.remeasure_stability();
-            if self.stepper.dt() > self.safety * st.dt_max {
-                self.n_ep = ((self.safety * st.dt_max / self.tissue.dt()).floor() as usize).max(1);
+            let mut want = self.safety * st.dt_max;
+            // The energy balance of the window since the last check.
+            let b = self.stepper.budget();
+            let e = self.stepper.energy().total();
+            let now = [e, b.active_work, b.dissipation];
+            let [de, w, d] = [0, 1, 2].map(|i| now[i] - self.checked[i]);
+            self.checked = now;
+            let floor = 1e-6 * self.e0.abs().max(1e-300);
+            if window_unresolved(de, w, d, floor) && self.n_mech < MAX_MECH_STEPS {
+                want = want.min(0.5 * self.stepper.dt());
+                self.halvings += 1;
+            }
+            if self.stepper.dt() > want {
+                let dt_ep = self.tissue.dt();
+                (self.n_ep, self.n_mech) = macro_step(want, dt_ep);
                 self.stepper
-                    .set_fixed_step(self.n_ep as f64 * self.tissue.dt());
+                    .set_fixed_step(self.n_ep as f64 * dt_ep / self.n_mech as f64);
             }
         }
         for _ in 0..self.n_ep {
@@ -294,6 +382,9 @@ impl Electromechanics {
         }
         self.compute_active()?;
         self.stepper.step_with_active(&self.ta)?;
+        for _ in 1..self.n_mech {
+            self.stepper.step()?;
+        }
         // Keep the two clocks identical (the mechanics clock accumulates the same steps).
         self.stepper.sync_clock(self.tissue.time());
         self.steps += 1;
@@ -323,7 +414,7 @@ impl Model for Electromechanics {
             self.stepper.positions(),
         );
         f.extend(electro_fields(&self.tissue));
-        f.extend(active_fields(&self.ta));
+        f.extend(active_fields(&self.applied_active_forces()));
         f
     }
     fn probe_quantities(&self) -> Vec<Quantity> {
@@ -336,8 +427,9 @@ impl Model for Electromechanics {
             return;
         }
         let nf = self.stepper.node_fields();
+        let ta = self.applied_active_forces();
         for &k in nodes {
-            layer_values(&self.tissue, k, Some(&self.ta), out);
+            layer_values(&self.tissue, k, Some(&ta), out);
             membrane_values(&nf, k, out);
         }
     }
@@ -361,6 +453,7 @@ impl Model for Electromechanics {
             "coupling.counters",
             &[
                 self.n_ep as u64,
+                self.n_mech as u64,
                 self.steps,
                 self.feedback_every,
                 self.recheck_every,
@@ -368,6 +461,8 @@ impl Model for Electromechanics {
         );
         s.put_f64("coupling.max_active", &self.max_active);
         s.put_f64("coupling.start", &[self.e0, self.start_limit]);
+        s.put_f64("coupling.checked", &self.checked);
+        s.put_u64("coupling.halvings", &[self.halvings]);
         s.put_pairs("coupling.ta", &self.ta);
         s.put_v3("coupling.x_feedback", &self.x_feedback);
         s
@@ -375,14 +470,17 @@ impl Model for Electromechanics {
     fn restore_state(&mut self, s: &State) -> Result<(), StateError> {
         self.stepper.restore_state("mechanics", s)?;
         self.tissue.restore_state("electro", s)?;
-        let c = s.u64s_exact("coupling.counters", 4)?;
+        let c = s.u64s_exact("coupling.counters", 5)?;
         self.n_ep = c[0] as usize;
-        self.steps = c[1];
-        self.feedback_every = c[2];
-        self.recheck_every = c[3];
+        self.n_mech = c[1] as usize;
+        self.steps = c[2];
+        self.feedback_every = c[3];
+        self.recheck_every = c[4];
         s.read_f64("coupling.max_active", &mut self.max_active)?;
         let start = s.f64s_exact("coupling.start", 2)?;
         (self.e0, self.start_limit) = (start[0], start[1]);
+        s.read_f64("coupling.checked", &mut self.checked)?;
+        self.halvings = s.u64s_exact("coupling.halvings", 1)?[0];
         s.read_pairs("coupling.ta", &mut self.ta)?;
         self.x_feedback = s.v3s("coupling.x_feedback")?;
         if self.feedback && !self.x_feedback.is_empty() {

@@ -51,7 +51,7 @@ impl Quantity {
 /// and the displacement magnitude from the reference positions `x0`.
 pub fn mechanics_fields(nf: &NodeFields, x0: &[V3], x: &[V3]) -> Vec<Field> {
     let disp: Vec<f64> = x.iter().zip(x0).map(|(a, b)| norm(sub(*a, *b))).collect();
-    vec![
+    let mut f = vec![
         Field {
             name: "lambda_c",
             unit: "1",
@@ -100,7 +100,24 @@ pub fn mechanics_fields(nf: &NodeFields, x0: &[V3], x: &[V3]) -> Vec<Field> {
             title: "Displacement magnitude",
             values: disp,
         },
-    ]
+    ];
+    // The viscous parts of T_c, T_l (a dynamic or coupled state): the total force of a
+    // tension-field membrane is negative only through them.
+    if let Some([vc, vl]) = &nf.viscous {
+        f.push(Field {
+            name: "Tv_c",
+            unit: "mN/cm",
+            title: "Viscous part k λ̇_c of T_c (per reference length)",
+            values: vc.clone(),
+        });
+        f.push(Field {
+            name: "Tv_l",
+            unit: "mN/cm",
+            title: "Viscous part k λ̇_l of T_l (per reference length)",
+            values: vl.clone(),
+        });
+    }
+    f
 }
 
 /// Names and titles of the per-layer fields.

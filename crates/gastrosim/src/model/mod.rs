@@ -22,7 +22,9 @@ mod mechanics;
 mod single_cell;
 
 pub use electro::FrozenElectro;
-pub use electromechanics::{CouplingError, CouplingParams, Electromechanics};
+pub use electromechanics::{
+    macro_step, window_unresolved, CouplingError, CouplingParams, Electromechanics,
+};
 pub use fields::{
     active_fields, electro_fields, mechanics_fields, phi_unit, Field, FrameArray, Quantity,
 };

@@ -109,8 +109,14 @@ pub struct CouplingSummary {
     pub inflated_pressure_kpa: f64,
     /// Mechanics step (ms).
     pub dt_mech_ms: f64,
-    /// Electrical steps per mechanics step.
+    /// Electrical steps per macro step (of `n_ep · dt_ep`).
     pub ep_steps_per_mech_step: usize,
+    /// Mechanics steps per macro step at the end (more than 1 when the elastic limit is
+    /// below one electrical step, or after halvings).
+    pub mech_steps_per_macro_step: usize,
+    /// Times the mechanics step was halved because the velocities were not resolved in
+    /// time (`docs/model.md`, the coupled model); 0 in a resolved run.
+    pub mech_step_halvings: u64,
     /// Measured elastic stability limit of the mechanics at the start (ms).
     pub mech_limit_ms: f64,
     /// Mechanics steps taken.

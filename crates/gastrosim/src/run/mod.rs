@@ -11,6 +11,7 @@
 //! | `electromechanical` | the inflation (a relaxation at the lumen pressure), then the coupled model ([`crate::model::Electromechanics`]) |
 
 mod cell;
+mod conclusion;
 mod messages;
 mod phases;
 

@@ -1,6 +1,7 @@
-//! The phases of each kind of run, each one model on the one time loop with its writers,
-//! and the one place a run is concluded (summary, tables).
+//! The phases of each kind of run, each one model on the one time loop with its writers
+//! (concluded in [`super::conclusion`]).
 
+use super::conclusion::{Conclusion, Sections};
 use super::messages::{describe, step_too_large, Context, Describe, Phase};
 use super::{RunError, RunOutcome};
 use crate::electro::{Cell, CellModel, PropagationScheme, Tissue};
@@ -10,8 +11,7 @@ use crate::model::{
     mechanics_fields, CouplingError, CouplingParams, Electromechanics, Field, FrozenElectro,
     MechanicsModel, Model,
 };
-use crate::output::summary::{electro_summary, CouplingSummary, ElectroSummary, RunFacts, Summary};
-use crate::output::tables::FieldTables;
+use crate::output::summary::{electro_summary, CouplingSummary};
 use crate::output::{write_atomic, OutputError};
 use crate::scenario::{PressureKind, Scenario};
 use crate::simulation::{
@@ -22,12 +22,6 @@ use crate::units;
 use crate::writers::{write_maps, FrameWriter, MapsWriter, ProbeWriter, RegionsWriter};
 use std::path::Path;
 use std::time::Instant;
-
-/// Region → field → stats (the tables' region part).
-type RegionTable = std::collections::BTreeMap<
-    String,
-    std::collections::BTreeMap<String, crate::output::tables::Stats>,
->;
 
 /// How often the progress is reported (s of wall time).
 const PROGRESS_EVERY_S: f64 = 0.25;
@@ -114,185 +108,6 @@ fn add_writers<'a, M: Model + 'a>(
         Schedule::at_ms(o.maps_at_s.iter().map(|s| s * units::SECOND)),
         MapsWriter::new(out, surf, o.maps),
     );
-}
-
-/// Everything a run's conclusion needs besides its model.
-struct Conclusion<'a> {
-    scn: &'a Scenario,
-    out: &'a Path,
-    start: Instant,
-    phase: Phase,
-}
-
-/// What a run adds to its summary besides the model's facts.
-#[derive(Default)]
-struct Sections {
-    electro: Option<ElectroSummary>,
-    coupling: Option<CouplingSummary>,
-}
-
-impl Sections {
-    fn of(electro: Option<ElectroSummary>, coupling: Option<CouplingSummary>) -> Self {
-        Self { electro, coupling }
-    }
-}
-
-impl<'a> Conclusion<'a> {
-    fn new(scn: &'a Scenario, out: &'a Path, start: Instant, phase: Phase) -> Self {
-        Self {
-            scn,
-            out,
-            start,
-            phase,
-        }
-    }
-
-    /// A run that ended before its loop: `summary.json` with `status` and `reason` (and the
-    /// relaxation steps and residual reached, for an inflation). Whether it was written.
-    fn before_loop(
-        &self,
-        grid: crate::grid::Grid,
-        status: Status,
-        reason: &str,
-        steps: u64,
-        residual: f64,
-    ) -> bool {
-        let facts = RunFacts {
-            status,
-            reason: Some(reason.to_string()),
-            scenario: self.scn.name.clone(),
-            grid: [grid.n1, grid.n2],
-            wall_s: self.start.elapsed().as_secs_f64(),
-            node_steps_per_s: 0.0,
-        };
-        let s = Summary::before_start(facts, steps, residual);
-        write_atomic(&self.out.join("summary.json"), s.to_json().as_bytes()).is_ok()
-    }
-
-    /// A run that failed after it started and before its loop (an output or the coupling
-    /// failed): the failed `summary.json`, and the error.
-    fn fail(
-        &self,
-        grid: crate::grid::Grid,
-        message: String,
-        source: Option<super::ErrorSource>,
-    ) -> RunError {
-        let summary_written = self.before_loop(grid, Status::Failed, &message, 0, f64::NAN);
-        RunError::Failed {
-            message,
-            summary_written,
-            source,
-        }
-    }
-
-    /// The one place a run's loop ends: the final fields' tables (`regions.csv`, and
-    /// `regions_over_run.csv` of a coupled run) of a run that did not fail, then
-    /// `summary.json`, always and last (a run whose tables cannot be written is failed).
-    fn conclude<M: Model>(
-        &self,
-        surf: ReferenceSurface,
-        model: &M,
-        outcome: Outcome<M::Error>,
-        sections: Sections,
-    ) -> Result<RunOutcome, RunError>
-    where
-        M::Error: Describe + std::error::Error + Send + Sync + 'static,
-    {
-        let words = Context {
-            scn: self.scn,
-            surf: &surf,
-            phase: self.phase,
-        };
-        let mut failure = outcome.failure.map(|f| {
-            let message = describe(&f, &words);
-            (message, Some(Box::new(f) as super::ErrorSource))
-        });
-        let fields = if failure.is_none() {
-            model.fields()
-        } else {
-            Vec::new()
-        };
-        let area = surf.nodal_areas();
-        let tables = FieldTables::new(&fields, &area, &surf.region, &surf.region_names);
-        let over_run = sections
-            .coupling
-            .as_ref()
-            .map(|c| c.regions_over_run.clone());
-        if failure.is_none() {
-            if let Err(e) = self.write_tables(&tables, over_run) {
-                failure = Some((e.to_string(), Some(Box::new(e))));
-            }
-        }
-        let g = surf.grid;
-        let facts = RunFacts {
-            status: if failure.is_some() {
-                Status::Failed
-            } else {
-                outcome.status
-            },
-            reason: failure
-                .as_ref()
-                .map(|f| f.0.clone())
-                .or_else(|| outcome.reason.clone()),
-            scenario: self.scn.name.clone(),
-            grid: [g.n1, g.n2],
-            wall_s: self.start.elapsed().as_secs_f64(),
-            node_steps_per_s: model.work() / outcome.wall_s.max(1e-9),
-        };
-        let summary = Summary::new(
-            facts,
-            model.time(),
-            model.steps(),
-            &model.summary_scalars(),
-            &tables,
-            sections.electro,
-            sections.coupling,
-        );
-        let written = write_atomic(&self.out.join("summary.json"), summary.to_json().as_bytes());
-        match (failure, written) {
-            (Some((message, source)), w) => Err(RunError::Failed {
-                message,
-                summary_written: w.is_ok(),
-                source,
-            }),
-            (None, Err(e)) => Err(RunError::Failed {
-                message: e.to_string(),
-                summary_written: false,
-                source: Some(Box::new(e)),
-            }),
-            (None, Ok(())) => Ok(RunOutcome {
-                summary,
-                x: model.positions().to_vec(),
-                surface: surf,
-                fields,
-                out: self.out.to_path_buf(),
-            }),
-        }
-    }
-
-    /// `regions.csv` and, for a coupled run, `regions_over_run.csv`.
-    fn write_tables(
-        &self,
-        tables: &FieldTables,
-        over_run: Option<RegionTable>,
-    ) -> Result<(), OutputError> {
-        write_atomic(
-            &self.out.join("regions.csv"),
-            tables.regions_csv().as_bytes(),
-        )?;
-        if let Some(regions) = over_run {
-            let t = FieldTables {
-                fields: Default::default(),
-                regions,
-                units: tables.units.clone(),
-            };
-            write_atomic(
-                &self.out.join("regions_over_run.csv"),
-                t.regions_csv().as_bytes(),
-            )?;
-        }
-        Ok(())
-    }
 }
 
 /// A relaxation to static equilibrium or a dynamic run of the membrane.
@@ -654,6 +469,19 @@ fn fig1(
     Ok(())
 }
 
+/// Why the mechanics of a coupled scenario is the ill-posed pure membrane of the paper, if
+/// it is: no bending stiffness, or a length-independent active force.
+fn ill_posed(scn: &Scenario) -> Option<String> {
+    let mut why = Vec::new();
+    if scn.material.wall_thickness_cm == 0.0 {
+        why.push("material.wall_thickness_cm = 0 (no bending stiffness)");
+    }
+    if scn.active.length_tension_width == 0.0 {
+        why.push("active.length_tension_width = 0 (a length-independent active force)");
+    }
+    (!why.is_empty()).then(|| why.join(" and "))
+}
+
 /// The maps and the Fig. 1 analogues of the inflated state, as `[output]` asks.
 fn write_inflated(
     out: &Path,
@@ -730,14 +558,28 @@ pub(super) fn run_electromechanical(
         }) => return Err(c.fail(g, message, source)),
         Err(other) => return Err(other),
     };
+    let per_macro = match em.mech_steps_per_macro_step() {
+        1 => format!(
+            "{} electrical steps of {} ms per mechanics step",
+            em.ep_steps_per_mech_step(),
+            em.tissue().dt()
+        ),
+        n => format!(
+            "{n} mechanics steps per electrical step of {} ms",
+            em.tissue().dt()
+        ),
+    };
     obs.note(&format!(
-        "coupled phase: mechanics dt {:.3} ms (elastic limit {:.3} ms, viscosity implicit), {} electrical steps of {} ms per mechanics step",
+        "coupled phase: mechanics dt {:.3} ms (elastic limit {:.3} ms, viscosity implicit), {per_macro}",
         em.dt_mech(),
         em.start_limit(),
-        em.ep_steps_per_mech_step(),
-        em.tissue().dt()
     ));
     layer_notes(em.tissue(), obs);
+    if let Some(why) = ill_posed(&resolved) {
+        obs.note(&format!(
+            "note: {why}: the contracting wall has no equilibrium beyond a load that falls under refinement, and the run does not converge (docs/verification.md, \"Well-posedness of the contracting membrane\")"
+        ));
+    }
     let every = o.every_s.map_or(f64::INFINITY, |s| s * units::SECOND);
     let t_end_s = resolved.time.t_end_s;
     let mut regions = RegionsWriter::new(out, &surf);
@@ -799,8 +641,10 @@ pub(super) fn run_electromechanical(
         inflated_pressure_kpa: units::to_kpa(inflated_pressure),
         dt_mech_ms: em.dt_mech(),
         ep_steps_per_mech_step: em.ep_steps_per_mech_step(),
+        mech_steps_per_macro_step: em.mech_steps_per_macro_step(),
+        mech_step_halvings: em.step_halvings(),
         mech_limit_ms: em.start_limit(),
-        mech_steps: em.steps(),
+        mech_steps: em.stepper().steps(),
         max_active_mn_per_cm: em.max_active(),
         budget,
         energy_change,

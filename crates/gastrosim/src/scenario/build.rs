@@ -16,7 +16,7 @@ use crate::electro::{
 };
 use crate::geometry::{self, Band, ReferenceSurface, Sides};
 use crate::grid::Grid;
-use crate::mechanics::{EndCondition, Membrane, Pressure, PressureLaw};
+use crate::mechanics::{Bending, EndCondition, Membrane, Pressure, PressureLaw};
 use crate::units;
 use crate::vec3::{norm, sub, V3};
 
@@ -138,6 +138,7 @@ impl Scenario {
                 ramp: p.ramp_s * units::SECOND,
             },
         );
+        mem.bending = Bending::new(surf, &mem.law, self.material.wall_thickness_cm);
         let v_ref = mem.volume(&surf.x);
         mem.pressure.law = match p.law {
             PressureKind::Constant => PressureLaw::Constant {

@@ -5,7 +5,8 @@ use super::Check;
 use crate::geometry::{Cylinder, Sphere, SurfaceMap};
 use crate::grid::Grid;
 use crate::mechanics::{
-    EndCondition, Law, Membrane, MembraneStepper, Miftahof, Pressure, PressureLaw, Workspace,
+    EndCondition, ForceLength, Law, Membrane, MembraneStepper, Miftahof, Pressure, PressureLaw,
+    Workspace,
 };
 use crate::scenario::Scenario;
 use crate::vec3::V3;
@@ -41,17 +42,41 @@ pub(crate) struct PerturbedSphere {
     pub x: Vec<V3>,
     /// The forces at `x`.
     pub ws: Workspace,
+    /// Active forces per node (mN/cm), if any.
+    pub active: Option<Vec<[f64; 2]>>,
 }
 
 impl PerturbedSphere {
     pub(crate) fn new(law: Law, pressure: PressureLaw, ends: EndCondition, amp: f64) -> Self {
+        Self::with_active(law, pressure, ends, amp, false, ForceLength::OFF)
+    }
+
+    /// The same with active forces varying from node to node (0–8 mN/cm in each direction)
+    /// under the force–length relation `fl`, when `active` is true.
+    pub(crate) fn with_active(
+        law: Law,
+        pressure: PressureLaw,
+        ends: EndCondition,
+        amp: f64,
+        active: bool,
+        fl: ForceLength,
+    ) -> Self {
         let g = Grid::new(10, 7);
         let surf = Sphere::new(3.0, 1.2).surface(g).expect("sphere");
         let pressure = Pressure {
             law: pressure,
             ramp: 0.0,
         };
-        let mem = Membrane::new(&surf, law, 1.0, 0.0, [ends; 2], pressure);
+        let mut mem = Membrane::new(&surf, law, 1.0, 0.0, [ends; 2], pressure);
+        mem.force_length = fl;
+        let active = active.then(|| {
+            (0..g.nodes())
+                .map(|k| {
+                    let u = k as f64;
+                    [4.0 + 4.0 * (0.37 * u).sin(), 4.0 + 4.0 * (0.91 * u).cos()]
+                })
+                .collect::<Vec<_>>()
+        });
         let x: Vec<V3> = surf
             .x
             .iter()
@@ -66,15 +91,21 @@ impl PerturbedSphere {
             })
             .collect();
         let mut ws = Workspace::new(g);
-        mem.forces(&x, None, None, 0.0, &mut ws);
-        Self { mem, x, ws }
+        mem.forces(&x, None, active.as_deref(), 0.0, &mut ws);
+        Self { mem, x, ws, active }
     }
 
     /// max |f − f_FD| / max |f| over the admissible force components, f_FD the central
-    /// difference (h = 1e-6 cm) of −(elastic energy + pressure potential).
+    /// difference (h = 1e-6 cm) of −(elastic energy + pressure potential + active
+    /// potential).
     pub(crate) fn gradient_error(&self) -> f64 {
         let (mem, x) = (&self.mem, &self.x);
-        let pot = |x: &[V3]| mem.elastic_energy(x) + mem.pressure.potential(mem.volume(x));
+        let active = self.active.as_deref();
+        let pot = |x: &[V3]| {
+            mem.elastic_energy(x)
+                + mem.pressure.potential(mem.volume(x))
+                + mem.active_potential(x, active)
+        };
         let fmax = self
             .ws
             .force

@@ -327,6 +327,12 @@ impl MembraneStepper {
         self.evaluate();
     }
 
+    /// Set the force–length relation of the active forces and re-evaluate the forces.
+    pub fn set_force_length(&mut self, fl: super::ForceLength) {
+        self.membrane.force_length = fl;
+        self.evaluate();
+    }
+
     /// Start a new phase at the current positions: the clock and the step count restart at
     /// 0, the stepping mode becomes `mode` (see [`Self::set_mode`]) and the automatic step
     /// uses `safety` × the limit measured now.
@@ -345,7 +351,7 @@ impl MembraneStepper {
 
     /// Put the membrane at rest at positions `x` (cm) at time `t` (ms), e.g. the initial
     /// state of a verification case, and re-evaluate the forces.
-    pub(crate) fn place(&mut self, x: &[V3], t: f64) {
+    pub fn place(&mut self, x: &[V3], t: f64) {
         self.x.copy_from_slice(x);
         self.v.iter_mut().for_each(|v| *v = [0.0; 3]);
         self.t = t;

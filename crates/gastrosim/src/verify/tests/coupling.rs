@@ -122,3 +122,57 @@ fn length_tension_factor_scales_the_active_force_by_the_fibre_stretch() {
     assert!(a > 1.0, "the pacemaker must contract the tube: {a}");
     assert!(b < 0.98 * a && b > 0.5 * a, "{b} vs {a}");
 }
+
+/// The macro step never asks the mechanics for more than the wanted step: several
+/// electrical steps per mechanics step, or several mechanics steps per electrical step.
+#[test]
+fn the_macro_step_keeps_the_mechanics_step_under_the_wanted_one() {
+    use crate::model::macro_step;
+    for (want, dt_ep, expect) in [
+        (0.8, 0.4, (2, 1)),
+        (1.2, 0.4, (2, 1)),
+        (0.399, 0.4, (1, 2)),
+        (0.3, 0.4, (1, 2)),
+        (0.1, 0.4, (1, 4)),
+        (0.09, 0.4, (1, 5)),
+    ] {
+        let (n_ep, n_mech) = macro_step(want, dt_ep);
+        assert_eq!((n_ep, n_mech), expect, "want {want}, dt_ep {dt_ep}");
+        assert!(n_ep as f64 * dt_ep / n_mech as f64 <= want * (1.0 + 1e-12));
+    }
+}
+
+/// A coupled run whose wanted mechanics step is below one electrical step sub-steps the
+/// mechanics (it never steps past the measured limit), keeps the two clocks together and
+/// closes its energy balance as well as the run without sub-steps.
+#[test]
+fn a_coupled_run_sub_steps_the_mechanics_below_one_electrical_step() {
+    use crate::model::Model;
+    let scn = small_coupled(&["time.t_end_s=0.02", "time.coupled_safety=0.05"]).unwrap();
+    let (_, _, mut em) = crate::run::setup_coupled(&scn, &mut crate::run::Silent).unwrap();
+    let n_mech = em.mech_steps_per_macro_step();
+    assert!(n_mech >= 2, "n_mech = {n_mech}");
+    assert_eq!(em.ep_steps_per_mech_step(), 1);
+    assert!(em.dt_mech() <= 0.05 * em.start_limit() * (1.0 + 1e-12));
+    for _ in 0..1000 {
+        em.advance(f64::INFINITY).unwrap();
+    }
+    assert_eq!(em.stepper().steps(), 1000 * n_mech as u64);
+    assert_eq!(em.stepper().time(), em.time());
+    let (b, de, residual) = em.energy_balance();
+    println!("{b:?} {de} {residual} max active {:?}", em.max_active());
+    assert!(residual < 0.05, "energy balance residual {residual}");
+}
+
+/// The window test of the step halving: a closed balance (ΔE = W − D to 2 %) is resolved, a
+/// balance off by more than half its largest term is not, and a window at rest is never
+/// judged.
+#[test]
+fn the_window_energy_test_flags_only_a_balance_that_does_not_close() {
+    use crate::model::window_unresolved;
+    assert!(!window_unresolved(7.3, 82.4, 76.3, 1e-6));
+    assert!(!window_unresolved(-1.0, 10.0, 10.8, 1e-6));
+    assert!(window_unresolved(23.8, 176.7, 1357.5, 1e-6));
+    assert!(window_unresolved(5.0, 1.0, 0.0, 1e-6));
+    assert!(!window_unresolved(5e-9, 1e-9, 0.0, 1e-6));
+}

@@ -334,3 +334,42 @@ fn forces_are_minus_energy_gradient_neo_hookean() {
     println!("max |f + dΠ/dx| / max|f| = {e:.2e}");
     assert!(e < 1e-7, "max relative |f + dΠ/dx| = {e:e}");
 }
+
+/// The active forces are minus the gradient of the active potential, with and without the
+/// force–length relation (whose stretches here span both limbs and the outside of the
+/// support), so the active work of the energy budget is exact for any width.
+#[test]
+fn active_forces_are_minus_the_active_potential_gradient() {
+    use crate::mechanics::ForceLength;
+    use crate::verify::mechanics::PerturbedSphere;
+    for fl in [
+        ForceLength::OFF,
+        ForceLength {
+            width: 0.12,
+            lambda_opt: 1.0,
+        },
+    ] {
+        let p = PerturbedSphere::with_active(
+            paper(Wrinkling::TensionField),
+            PressureLaw::Constant { p: 2.0 },
+            EndCondition::Slide,
+            0.15,
+            true,
+            fl,
+        );
+        let e = p.gradient_error();
+        let lc = p.mem.node_fields(&p.x, None, None).lambda_c;
+        let (lo, hi) = lc
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        println!("{fl:?}: λ_c in [{lo:.3}, {hi:.3}], max |f + dΠ/dx| / max|f| = {e:.2e}");
+        assert!(e < 1e-7, "{fl:?}: max relative |f + dΠ/dx| = {e:e}");
+        if fl.is_on() {
+            let (a, b) = (fl.lambda_opt - fl.width, fl.lambda_opt + fl.width);
+            assert!(
+                lo < a && hi > b,
+                "the stretches must span [{a}, {b}] and beyond"
+            );
+        }
+    }
+}

@@ -4,7 +4,7 @@
 mod coupling;
 mod electro;
 mod mechanics;
-// mod stability; (issue 17, work in progress)
+mod stability;
 
 pub(super) use super::fixtures::{newton2, ring_means};
 use super::fixtures::{relax as relax_stepper, scenario, TUBE};
