@@ -6,6 +6,7 @@
 //! gastrosim scenarios
 //! gastrosim cell [--model NAME] [--set key=value]...
 //! gastrosim verify [--only SUBSTRING]
+//! gastrosim converge [FILE.toml | --scenario NAME] [--in space|time] [--levels 3] [--ratio R] [--out DIR]
 //! ```
 //! Exit codes: 0 success, 1 a run that failed after starting, 2 bad input.
 
@@ -70,6 +71,36 @@ enum Cmd {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Refine a scenario in space or in time (2–3 levels) and report, for its outputs, the
+    /// observed order and the grid convergence index (GCI): `converge.json`, `converge.csv`
+    /// and a table; each level's run in `<out>/<space|time>-<k>`.
+    Converge {
+        /// Scenario file (TOML), or a built-in name with --scenario (default: the default
+        /// scenario).
+        file: Option<PathBuf>,
+        /// Built-in scenario name.
+        #[arg(long, conflicts_with = "file")]
+        scenario: Option<String>,
+        /// Override a scenario value of the coarsest level (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// What to refine: `space` (the grid) or `time` (every step).
+        #[arg(long = "in", default_value = "space")]
+        axis: String,
+        /// Number of levels (2 or 3).
+        #[arg(long, default_value_t = 3)]
+        levels: usize,
+        /// Refinement ratio between levels.
+        #[arg(long, default_value_t = std::f64::consts::SQRT_2)]
+        ratio: f64,
+        /// Times (s) of the activated-area outputs, comma separated (default: the
+        /// scenario's `output.maps_at_s` and its end).
+        #[arg(long, value_delimiter = ',')]
+        times: Vec<f64>,
+        /// Output folder.
+        #[arg(long, default_value = "results-converge")]
+        out: PathBuf,
+    },
     /// Run every quick verification case (mechanics, electrophysiology, coupling) and print
     /// a table; exits with 1 if any check fails.
     Verify {
@@ -106,6 +137,31 @@ fn load(
 struct Bar {
     bar: Option<ProgressBar>,
     last_log: std::time::Instant,
+}
+
+impl Bar {
+    /// A progress bar on a terminal, log lines every 5 s otherwise.
+    fn new() -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{spinner} [{elapsed_precise}] {bar:30} ETA {eta} {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+            b
+        });
+        Self {
+            bar,
+            last_log: std::time::Instant::now(),
+        }
+    }
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
 }
 
 impl Observer for Bar {
@@ -156,26 +212,10 @@ fn run_cmd(
     set: Vec<String>,
 ) -> Result<(), Failure> {
     let scn = load(&file, &scenario, &set)?;
-    let tty = std::io::stderr().is_terminal();
-    let bar = if tty {
-        let b = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
-        b.set_style(
-            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} ETA {eta} {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        Some(b)
-    } else {
-        None
-    };
-    let mut obs = Bar {
-        bar,
-        last_log: std::time::Instant::now(),
-    };
+    let mut obs = Bar::new();
     obs.note(&format!("scenario '{}': {}", scn.name, scn.description));
     let res = gastrosim::run::run(&scn, &out, &mut obs);
-    if let Some(b) = &obs.bar {
-        b.finish_and_clear();
-    }
+    obs.finish();
     match res {
         Ok(o) => {
             let s = &o.summary;
@@ -297,6 +337,140 @@ fn run_cmd(
             };
             Err(Failure { code, msg })
         }
+    }
+}
+
+fn converge_cmd(
+    scn: &Scenario,
+    axis: &str,
+    levels: usize,
+    ratio: f64,
+    times_s: Vec<f64>,
+    out: &std::path::Path,
+) -> Result<(), Failure> {
+    use gastrosim::converge::{run_study, Axis, Plan};
+    let bad = |msg: String| Failure { code: 2, msg };
+    let axis = match axis {
+        "space" => Axis::Space,
+        "time" => Axis::Time,
+        other => return Err(bad(format!("--in {other}: must be space or time"))),
+    };
+    if let Some(t) = times_s.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
+        return Err(bad(format!("--times {t}: times must be finite and ≥ 0 s")));
+    }
+    let plan = Plan {
+        axis,
+        levels,
+        ratio,
+        times_s,
+    };
+    std::fs::create_dir_all(out)
+        .map_err(|e| bad(format!("--out {}: cannot create it: {e}", out.display())))?;
+    let mut bar = Bar::new();
+    let study = run_study(scn, &plan, out, &mut bar).map_err(|e| Failure {
+        code: match &e {
+            gastrosim::converge::ConvergeError::Run { source, .. } => source.exit_code(),
+            _ => 2,
+        },
+        msg: e.to_string(),
+    })?;
+    bar.finish();
+    println!(
+        "{} refinement of {} (ratio {:.4}), {} levels:",
+        axis.name(),
+        study.scenario,
+        study.ratio,
+        study.levels.len()
+    );
+    for l in &study.levels {
+        println!(
+            "  level {}: {:<44} h {:.4e}  {:?}{}  {:.1} s",
+            l.level.index,
+            l.level.overrides.join(" "),
+            l.level.h,
+            l.status,
+            l.reason
+                .as_deref()
+                .map(|r| format!(" ({r})"))
+                .unwrap_or_default(),
+            l.wall_s
+        );
+    }
+    let pct = |v: Option<f64>| v.map_or("—".to_string(), |x| format!("{:.2} %", 100.0 * x));
+    let num = |v: Option<f64>| v.map_or("—".to_string(), significant);
+    println!(
+        "{:<40} {:>6}  {:>34}  {:<11} {:>6} {:>10} {:>9}",
+        "output (whole surface)", "unit", "coarse → fine", "behaviour", "order", "extrap.", "GCI"
+    );
+    let headline = |name: &str| {
+        !name.contains('.')
+            || name.ends_with(".(all)")
+            || name.starts_with("activated_area")
+            || name.starts_with("activation")
+    };
+    let (mut within, mut estimated, mut worst): (usize, usize, Option<(f64, &str)>) = (0, 0, None);
+    for o in &study.outputs {
+        if let Some(g) = o.estimate.and_then(|e| e.gci) {
+            estimated += 1;
+            if g <= 0.05 {
+                within += 1;
+            }
+            if worst.is_none_or(|(w, _)| g > w) {
+                worst = Some((g, &o.name));
+            }
+        }
+        if !headline(&o.name) {
+            continue;
+        }
+        let values: Vec<String> = o.values.iter().map(|v| num(*v)).collect();
+        let (behaviour, order, ext, gci) = match &o.estimate {
+            Some(e) => (
+                format!("{:?}", e.behaviour).to_lowercase(),
+                num(e.order),
+                num(e.extrapolated),
+                pct(e.gci),
+            ),
+            None => ("—".into(), "—".into(), "—".into(), "—".into()),
+        };
+        println!(
+            "{:<40} {:>6}  {:>34}  {:<11} {:>6} {:>10} {:>9}",
+            o.name,
+            o.unit,
+            values.join(" → "),
+            behaviour,
+            order,
+            ext,
+            gci
+        );
+    }
+    println!(
+        "GCI ≤ 5 %: {within} of {estimated} outputs with an estimate (all regions: {}){}",
+        study.outputs.len(),
+        worst.map_or(String::new(), |(g, n)| format!(
+            "; largest GCI {:.1} % ({n})",
+            100.0 * g
+        ))
+    );
+    println!("results     {}/converge.json, converge.csv", out.display());
+    if !study.complete() {
+        return Err(Failure {
+            code: 1,
+            msg: "a refinement level did not complete (see converge.json); its outputs have no estimate".into(),
+        });
+    }
+    Ok(())
+}
+
+/// `x` to 5 significant digits, plainly between 1e-3 and 1e5.
+fn significant(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if (1e-3..1e5).contains(&a) {
+        let digits = (4 - a.log10().floor() as i32).max(0) as usize;
+        format!("{x:.digits$}")
+    } else {
+        format!("{x:.4e}")
     }
 }
 
@@ -433,6 +607,17 @@ fn main() {
             Ok(())
         }),
         Cmd::Cell { model, out, set } => cell_cmd(&model, &out, &set),
+        Cmd::Converge {
+            file,
+            scenario,
+            set,
+            axis,
+            levels,
+            ratio,
+            times,
+            out,
+        } => load(&file, &scenario, &set)
+            .and_then(|s| converge_cmd(&s, &axis, levels, ratio, times, &out)),
         Cmd::Verify { only } => verify_cmd(only.as_deref()),
         Cmd::Scenarios => {
             for (name, desc, _) in BUILTINS {

@@ -615,3 +615,62 @@ fn an_output_that_fails_mid_run_fails_the_run_with_exit_1() {
         );
     }
 }
+
+/// `gastrosim converge` refines a scenario, writes `converge.json` and `converge.csv` with
+/// the observed order and GCI of its outputs, and refuses bad study options with exit code 2.
+#[test]
+fn converge_reports_orders_and_gcis() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("conv");
+    let o = out.to_str().unwrap();
+    let r = run(&[
+        "converge",
+        "--scenario",
+        "cable-hh1952",
+        "--in",
+        "time",
+        "--ratio",
+        "2",
+        "--out",
+        o,
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let table = String::from_utf8_lossy(&r.stdout);
+    assert!(table.contains("activation.z4cm.longitudinal"), "{table}");
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("converge.json")).unwrap()).unwrap();
+    assert_eq!(j["axis"], "time");
+    assert_eq!(j["levels"].as_array().unwrap().len(), 3);
+    assert_eq!(j["levels"][2]["overrides"][0], "electro.dt_ms=0.0025");
+    let act = j["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["name"] == "activation.z4cm.longitudinal")
+        .unwrap();
+    let e = &act["estimate"];
+    assert_eq!(e["behaviour"], "monotone");
+    assert!(
+        e["order"].as_f64().unwrap() > 0.5 && e["gci"].as_f64().unwrap() < 0.05,
+        "{e}"
+    );
+    assert!(out.join("converge.csv").is_file() && out.join("time-2/summary.json").is_file());
+    let base = ["converge", "--scenario", "cable-hh1952", "--out", o];
+    expect_bad_input(&[&base[..], &["--levels", "5"]].concat(), "--levels = 5");
+    expect_bad_input(
+        &[&base[..], &["--in", "sideways"]].concat(),
+        "--in sideways",
+    );
+    expect_bad_input(
+        &[
+            "converge",
+            "--scenario",
+            "inflation",
+            "--in",
+            "time",
+            "--out",
+            o,
+        ],
+        "time.mode = relax has no physical time",
+    );
+}

@@ -62,6 +62,11 @@ impl Scenario {
         Self::from_toml(text, Some(name), overrides)
     }
 
+    /// This scenario with more `key.path=value` overrides applied (validated again).
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, ScenarioError> {
+        Self::from_toml(&self.to_toml(), Some(&self.name), overrides)
+    }
+
     /// The resolved scenario as TOML text.
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).unwrap_or_else(|e| format!("# could not serialise: {e}\n"))
