@@ -100,6 +100,10 @@ enum Cmd {
         /// Output folder.
         #[arg(long, default_value = "results-converge")]
         out: PathBuf,
+        /// Run every level again, even where its folder holds a complete run of the same
+        /// scenario by this version (reused by default).
+        #[arg(long)]
+        fresh: bool,
     },
     /// Run every quick verification case (mechanics, electrophysiology, coupling) and print
     /// a table; exits with 1 if any check fails.
@@ -347,6 +351,7 @@ fn converge_cmd(
     ratio: f64,
     times_s: Vec<f64>,
     out: &std::path::Path,
+    fresh: bool,
 ) -> Result<(), Failure> {
     use gastrosim::converge::{run_study, Axis, Plan};
     let bad = |msg: String| Failure { code: 2, msg };
@@ -363,6 +368,7 @@ fn converge_cmd(
         levels,
         ratio,
         times_s,
+        reuse: !fresh,
     };
     std::fs::create_dir_all(out)
         .map_err(|e| bad(format!("--out {}: cannot create it: {e}", out.display())))?;
@@ -384,7 +390,7 @@ fn converge_cmd(
     );
     for l in &study.levels {
         println!(
-            "  level {}: {:<44} h {:.4e}  {:?}{}  {:.1} s",
+            "  level {}: {:<44} h {:.4e}  {:?}{}  {:.1} s{}",
             l.level.index,
             l.level.overrides.join(" "),
             l.level.h,
@@ -393,7 +399,8 @@ fn converge_cmd(
                 .as_deref()
                 .map(|r| format!(" ({r})"))
                 .unwrap_or_default(),
-            l.wall_s
+            l.wall_s,
+            if l.reused { " (reused)" } else { "" }
         );
     }
     let pct = |v: Option<f64>| v.map_or("—".to_string(), |x| format!("{:.2} %", 100.0 * x));
@@ -409,9 +416,15 @@ fn converge_cmd(
             || name.starts_with("activation")
     };
     let (mut within, mut estimated, mut worst): (usize, usize, Option<(f64, &str)>) = (0, 0, None);
+    let mut bounded = 0;
     for o in &study.outputs {
         if let Some(g) = o.estimate.and_then(|e| e.gci) {
             estimated += 1;
+            if o.estimate
+                .is_some_and(|e| e.safety_factor > 1.25 && e.order.is_some())
+            {
+                bounded += 1;
+            }
             if g <= 0.05 {
                 within += 1;
             }
@@ -451,6 +464,17 @@ fn converge_cmd(
             100.0 * g
         ))
     );
+    if bounded > 0 && study.levels.len() == 3 {
+        println!(
+            "            {bounded} of them with an observed order more than 10 % from the formal order {} ({}): their GCI uses Fs = 3 and an order of at most {} (Roy 2005); an order far above it means the coarsest level is outside the asymptotic range",
+            axis.formal_order(),
+            match axis {
+                Axis::Space => "space",
+                Axis::Time => "time, the splitting",
+            },
+            axis.formal_order()
+        );
+    }
     println!("results     {}/converge.json, converge.csv", out.display());
     if !study.complete() {
         return Err(Failure {
@@ -616,8 +640,9 @@ fn main() {
             ratio,
             times,
             out,
+            fresh,
         } => load(&file, &scenario, &set)
-            .and_then(|s| converge_cmd(&s, &axis, levels, ratio, times, &out)),
+            .and_then(|s| converge_cmd(&s, &axis, levels, ratio, times, &out, fresh)),
         Cmd::Verify { only } => verify_cmd(only.as_deref()),
         Cmd::Scenarios => {
             for (name, desc, _) in BUILTINS {

@@ -623,7 +623,7 @@ fn converge_reports_orders_and_gcis() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("conv");
     let o = out.to_str().unwrap();
-    let r = run(&[
+    let args = [
         "converge",
         "--scenario",
         "cable-hh1952",
@@ -633,7 +633,8 @@ fn converge_reports_orders_and_gcis() {
         "2",
         "--out",
         o,
-    ]);
+    ];
+    let r = run(&args);
     assert!(r.status.success(), "{}", stderr(&r));
     let table = String::from_utf8_lossy(&r.stdout);
     assert!(table.contains("activation.z4cm.longitudinal"), "{table}");
@@ -655,6 +656,17 @@ fn converge_reports_orders_and_gcis() {
         "{e}"
     );
     assert!(out.join("converge.csv").is_file() && out.join("time-2/summary.json").is_file());
+    // Run again: the complete levels are reused and give the same estimates; --fresh reruns.
+    let again = run(&args);
+    assert!(again.status.success(), "{}", stderr(&again));
+    let table2 = String::from_utf8_lossy(&again.stdout);
+    assert_eq!(table2.matches("(reused)").count(), 3, "{table2}");
+    let j2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("converge.json")).unwrap()).unwrap();
+    assert_eq!(j2["outputs"], j["outputs"]);
+    let fresh = run(&[&args[..], &["--fresh"]].concat());
+    assert!(fresh.status.success(), "{}", stderr(&fresh));
+    assert!(!String::from_utf8_lossy(&fresh.stdout).contains("(reused)"));
     let base = ["converge", "--scenario", "cable-hh1952", "--out", o];
     expect_bad_input(&[&base[..], &["--levels", "5"]].concat(), "--levels = 5");
     expect_bad_input(

@@ -17,6 +17,15 @@
 //! convergence, `−1 < R < 0` oscillatory convergence, `|R| ≥ 1` divergence (no order and no
 //! GCI are reported then). With two levels the order is not observed: the formal order is
 //! assumed, with the safety factor `Fs = 3`.
+//!
+//! [`estimate`] is Celik's procedure as published. [`estimate_bounded`], which `gastrosim
+//! converge` reports, bounds the order that enters the GCI by the formal order `p_f` of the
+//! scheme, as Roy (2005, "Review of code and solution verification procedures for
+//! computational simulation", J. Comput. Phys. 205, 131–156; Oberkampf & Roy 2010, §8.7)
+//! recommends: `Fs = 1.25` and `p = p_f` when `|p − p_f| ≤ 0.1 p_f`, otherwise `Fs = 3` and
+//! `p = min(max(p, 0.5), p_f)`. An observed order far above the formal one means that the
+//! coarse level is outside the asymptotic range, and Celik's GCI would then be far too small
+//! (an order of 10 divides it by `r^10`).
 
 use serde::Serialize;
 
@@ -51,6 +60,10 @@ pub struct Estimate {
     pub gci: Option<f64>,
     /// The fine-grid GCI in the output's unit, `Fs |φ1 − φ2|/(r21^p − 1)`.
     pub gci_abs: Option<f64>,
+    /// The order `p` that entered the GCI (the observed one in Celik's procedure).
+    pub gci_order: Option<f64>,
+    /// The safety factor `Fs` of the GCI.
+    pub safety_factor: f64,
 }
 
 /// Iterations of the fixed point for `p`.
@@ -90,6 +103,8 @@ pub fn estimate(h: &[f64], phi: &[f64], formal_order: f64) -> Option<Estimate> {
             relative_difference: 0.0,
             gci: Some(0.0),
             gci_abs: Some(0.0),
+            gci_order: None,
+            safety_factor: 1.25,
         });
     }
     let with = |behaviour, p: f64, fs: f64| {
@@ -102,6 +117,8 @@ pub fn estimate(h: &[f64], phi: &[f64], formal_order: f64) -> Option<Estimate> {
             relative_difference: rel(e21),
             gci: Some(rel(gci_abs)),
             gci_abs: Some(gci_abs),
+            gci_order: Some(p),
+            safety_factor: fs,
         }
     };
     if h.len() == 2 {
@@ -118,6 +135,8 @@ pub fn estimate(h: &[f64], phi: &[f64], formal_order: f64) -> Option<Estimate> {
             relative_difference: rel(e21),
             gci: None,
             gci_abs: None,
+            gci_order: None,
+            safety_factor: 1.25,
         });
     }
     let s = ratio.signum();
@@ -141,6 +160,33 @@ pub fn estimate(h: &[f64], phi: &[f64], formal_order: f64) -> Option<Estimate> {
         Behaviour::Oscillatory
     };
     Some(with(behaviour, p, 1.25))
+}
+
+/// Celik's estimate with the order in the GCI bounded by the formal order `formal_order`
+/// (Roy 2005; see the module notes). The observed order and the extrapolated value are
+/// Celik's.
+pub fn estimate_bounded(h: &[f64], phi: &[f64], formal_order: f64) -> Option<Estimate> {
+    let mut e = estimate(h, phi, formal_order)?;
+    let observed = match (e.behaviour, e.order) {
+        (Behaviour::Monotone | Behaviour::Oscillatory, Some(p)) => p,
+        _ => return Some(e),
+    };
+    let (p, fs) = if (observed - formal_order).abs() <= 0.1 * formal_order {
+        (formal_order, 1.25)
+    } else {
+        (observed.clamp(0.5, formal_order.max(0.5)), 3.0)
+    };
+    let r21 = h[1] / h[0];
+    let gci_abs = fs * (phi[1] - phi[0]).abs() / (r21.powf(p) - 1.0);
+    e.gci_abs = Some(gci_abs);
+    e.gci = Some(if phi[0] != 0.0 {
+        (gci_abs / phi[0]).abs()
+    } else {
+        f64::INFINITY
+    });
+    e.gci_order = Some(p);
+    e.safety_factor = fs;
+    Some(e)
 }
 
 #[cfg(test)]
@@ -191,5 +237,38 @@ mod tests {
         assert!((two.gci_abs.unwrap() - 3.0 * 0.009 / 3.0).abs() < 1e-12);
         assert!(estimate(&[0.2, 0.1], &[1.0, 1.1], 2.0).is_none());
         assert!(estimate(&[0.1, 0.2, 0.4], &[1.0, f64::NAN, 1.1], 2.0).is_none());
+    }
+
+    /// The bounded GCI: Celik's for an order within 10 % of the formal one (with the formal
+    /// order), Fs = 3 and the order capped at the formal one otherwise; the worked example of
+    /// Celik (p = 1.53 against a formal 2) then gets 3 e_a/(r21^1.53 − 1).
+    #[test]
+    fn the_bounded_gci_caps_the_order_at_the_formal_one() {
+        let h = [0.1, 0.2, 0.4];
+        let phi: Vec<f64> = h.iter().map(|x: &f64| 2.0 + 0.3 * x.powf(2.05)).collect();
+        let b = estimate_bounded(&h, &phi, 2.0).unwrap();
+        assert_eq!((b.gci_order, b.safety_factor), (Some(2.0), 1.25));
+        assert!((b.gci_abs.unwrap() - 1.25 * (phi[1] - phi[0]).abs() / 3.0).abs() < 1e-12);
+        // A coarse level far outside the asymptotic range: observed order ≈ 9.7.
+        let far = [0.89924, 0.88207, 0.35490];
+        let hs = [1.0, 2f64.sqrt(), 2.0];
+        let c = estimate(&hs, &far, 2.0).unwrap();
+        let b = estimate_bounded(&hs, &far, 2.0).unwrap();
+        assert!(c.order.unwrap() > 9.0, "{c:?}");
+        assert_eq!(b.order, c.order);
+        assert_eq!((b.gci_order, b.safety_factor), (Some(2.0), 3.0));
+        let ea = (0.89924f64 - 0.88207).abs() / 0.89924;
+        assert!((b.gci.unwrap() - 3.0 * ea / 1.0).abs() < 1e-9, "{b:?}");
+        assert!(b.gci.unwrap() > 50.0 * c.gci.unwrap());
+        // Below the formal order: the observed order is kept, with Fs = 3.
+        let hc = [1.0, 1.5, 1.5 * 1.333];
+        let b = estimate_bounded(&hc, &[6.063, 5.972, 5.863], 2.0).unwrap();
+        let p = b.order.unwrap();
+        assert_eq!((b.gci_order, b.safety_factor), (Some(p), 3.0));
+        let want = 3.0 * (0.091f64 / 6.063) / (1.5f64.powf(p) - 1.0);
+        assert!((b.gci.unwrap() - want).abs() < 1e-12, "{b:?}");
+        // No order: nothing to bound.
+        let div = estimate_bounded(&h, &[1.0, 1.2, 1.3], 2.0).unwrap();
+        assert!(div.gci.is_none());
     }
 }

@@ -22,7 +22,7 @@ use crate::output::summary::Summary;
 use crate::run::{Observer, RunError};
 use crate::scenario::{Scenario, ScenarioError, TimeMode};
 use crate::simulation::Status;
-use gci::{estimate, Estimate};
+use gci::{estimate_bounded, Estimate};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -38,6 +38,16 @@ pub enum Axis {
 }
 
 impl Axis {
+    /// The formal order of the discretisation along this axis: second in space (the
+    /// membrane and the surface operators), first in time (the multirate splitting of the
+    /// coupled step).
+    pub fn formal_order(self) -> f64 {
+        match self {
+            Axis::Space => 2.0,
+            Axis::Time => 1.0,
+        }
+    }
+
     /// `space` or `time`.
     pub fn name(self) -> &'static str {
         match self {
@@ -58,6 +68,10 @@ pub struct Plan {
     pub ratio: f64,
     /// Times (s) of the activated-area outputs; empty = `output.maps_at_s` and the end.
     pub times_s: Vec<f64>,
+    /// Reuse a level whose folder already holds a complete run of the same resolved
+    /// scenario by this gastrosim version (so that an interrupted or extended study does
+    /// not repeat its finished levels).
+    pub reuse: bool,
 }
 
 /// Why a study could not be set up or run (bad input: exit code 2).
@@ -289,8 +303,10 @@ pub struct LevelRun {
     /// Why it is incomplete or failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
-    /// Wall time (s).
+    /// Wall time (s) of the run (of the earlier run when reused).
     pub wall_s: f64,
+    /// Whether an earlier, complete run of the same scenario was reused.
+    pub reused: bool,
     /// Its output folder.
     pub out: PathBuf,
 }
@@ -416,13 +432,38 @@ pub fn run_study(
     for (l, s) in lv.iter().zip(&scenarios) {
         let dir = out.join(format!("{}-{}", plan.axis.name(), l.index));
         obs.note(&format!(
-            "level {} of {} ({}): {}",
-            l.index + 1,
-            lv.len(),
+            "level {} (levels 0–{}, {}): {}",
+            l.index,
+            lv.len() - 1,
             plan.axis.name(),
             l.overrides.join(" ")
         ));
         let start = std::time::Instant::now();
+        if plan.reuse {
+            if let Some(summary) = earlier_run(s, &dir) {
+                obs.note(&format!(
+                    "level {}: reusing the complete run in {} ({:.1} s wall)",
+                    l.index,
+                    dir.display(),
+                    summary.wall_s
+                ));
+                runs.push(LevelRun {
+                    level: l.clone(),
+                    status: summary.status,
+                    reason: None,
+                    wall_s: summary.wall_s,
+                    reused: true,
+                    out: dir,
+                });
+                per_level.push(
+                    metrics(&summary, &times)
+                        .into_iter()
+                        .map(|m| (m.name.clone(), m))
+                        .collect(),
+                );
+                continue;
+            }
+        }
         let (status, reason, found) = match crate::run::run(s, &dir, obs) {
             Ok(o) => (
                 o.summary.status,
@@ -444,11 +485,12 @@ pub fn run_study(
             status,
             reason,
             wall_s: start.elapsed().as_secs_f64(),
+            reused: false,
             out: dir,
         });
         per_level.push(found.into_iter().map(|m| (m.name.clone(), m)).collect());
     }
-    let outputs = combine(&lv, &per_level);
+    let outputs = combine(&lv, &per_level, plan.axis.formal_order());
     let study = Study {
         scenario: resolved.name.clone(),
         axis: plan.axis,
@@ -471,6 +513,23 @@ pub fn run_study(
     Ok(study)
 }
 
+/// The summary of an earlier run in `dir` when it is complete, was made by this gastrosim
+/// version and ran the same resolved scenario as `s` (its `scenario.toml`).
+fn earlier_run(s: &Scenario, dir: &Path) -> Option<Summary> {
+    let text = std::fs::read_to_string(dir.join("scenario.toml")).ok()?;
+    let earlier = Scenario::from_toml(&text, None, &[])
+        .ok()?
+        .resolved()
+        .ok()?;
+    if earlier != s.resolved().ok()? {
+        return None;
+    }
+    let summary: Summary =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()?;
+    (summary.status == Status::Complete && summary.gastrosim_version == env!("CARGO_PKG_VERSION"))
+        .then_some(summary)
+}
+
 fn failed_status(e: &RunError) -> Status {
     match e {
         RunError::Incomplete(_) => Status::Incomplete,
@@ -480,7 +539,7 @@ fn failed_status(e: &RunError) -> Status {
 
 /// The outputs across levels (in the order of the first level that has them) with their
 /// estimates (fine to coarse).
-fn combine(lv: &[Level], per_level: &[BTreeMap<String, Metric>]) -> Vec<Output> {
+fn combine(lv: &[Level], per_level: &[BTreeMap<String, Metric>], formal_order: f64) -> Vec<Output> {
     let mut names: Vec<(String, String)> = Vec::new();
     for m in per_level {
         for (name, metric) in m {
@@ -499,8 +558,7 @@ fn combine(lv: &[Level], per_level: &[BTreeMap<String, Metric>]) -> Vec<Output> 
                 .collect();
             let estimate = if values.iter().all(Option::is_some) {
                 let phi: Vec<f64> = values.iter().rev().map(|v| v.unwrap_or(f64::NAN)).collect();
-                // Second order in space, first in time (the splitting) when assumed.
-                estimate(&h, &phi, 2.0)
+                estimate_bounded(&h, &phi, formal_order)
             } else {
                 None
             };

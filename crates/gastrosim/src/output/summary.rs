@@ -8,11 +8,11 @@ use crate::mechanics::Budget;
 use crate::model::{SummaryKey, SummaryScalars};
 use crate::simulation::Status;
 use crate::units;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// Contents of `summary.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Summary {
     /// `complete`, `incomplete` or `failed`.
     pub status: Status,
@@ -21,6 +21,9 @@ pub struct Summary {
     pub reason: Option<String>,
     /// Scenario name.
     pub scenario: String,
+    /// The gastrosim version that made the run.
+    #[serde(default)]
+    pub gastrosim_version: String,
     /// Simulated end time (s).
     pub t_end: f64,
     /// Steps taken.
@@ -61,7 +64,7 @@ pub struct Summary {
 }
 
 /// Electrical facts in `summary.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ElectroSummary {
     /// Cell model.
     pub model: String,
@@ -86,7 +89,7 @@ pub struct ElectroSummary {
 }
 
 /// One probe in the summary.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ProbeSummary {
     /// Grid node `[i, j]`.
     pub node: [usize; 2],
@@ -97,7 +100,7 @@ pub struct ProbeSummary {
 }
 
 /// The coupled run's facts in `summary.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CouplingSummary {
     /// Relaxation steps of the inflation.
     pub inflation_steps: u64,
@@ -211,6 +214,7 @@ impl Summary {
             status: run.status,
             reason: run.reason,
             scenario: run.scenario,
+            gastrosim_version: env!("CARGO_PKG_VERSION").to_string(),
             t_end: units::to_seconds(t),
             steps,
             wall_s: run.wall_s,
@@ -238,6 +242,7 @@ impl Summary {
             status: run.status,
             reason: run.reason,
             scenario: run.scenario,
+            gastrosim_version: env!("CARGO_PKG_VERSION").to_string(),
             t_end: 0.0,
             steps,
             wall_s: run.wall_s,

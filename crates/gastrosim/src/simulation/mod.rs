@@ -30,7 +30,7 @@ use serde::Serialize;
 use std::time::Instant;
 
 /// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Status {
     /// The stop rule was met (equilibrium reached, or the end time).

@@ -50,7 +50,7 @@ pub enum Mode {
 }
 
 /// The running energy budget of a [`Mode::Viscous`] run (mN·cm), from the start.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Budget {
     /// Work done by the active forces, `Σ −ΔΦ_a` over steps with frozen `T^a`.
     pub active_work: f64,
