@@ -5,6 +5,12 @@
     cargo run --release -- run --out results      # the default scenario
     python3 scripts/paper_comparison.py results
 
+    # the same numbers at several resolutions (coarse to fine), with the relative change
+    # between the two finest and, with three levels, the observed order and the GCI of the
+    # finest (Celik et al. 2008): how far the comparison is from converged
+    gastrosim converge --in space --out conv
+    python3 scripts/paper_comparison.py conv/space-0 conv/space-1 conv/space-2
+
 Standard library only. Reads summary.json, regions_time.csv and probes.csv. The inflated
 state of §5.1 is the t = 0 row of regions_time.csv (the start of the coupled phase).
 """
@@ -74,7 +80,7 @@ def main(out):
     lines = []
 
     def row(section, quantity, paper, ours, where, note):
-        lines.append(f"| {section} | {quantity} | {paper} | {ours} | {where} | {note} |")
+        lines.append((section, quantity, paper, ours, where, note))
 
     f = lambda x, n=3: "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{n}f}"
 
@@ -144,7 +150,7 @@ def main(out):
     v, r = extreme(t56, "Ta_c", 2)
     row("5.2", "max T^a_c at 5.6 s (mN/cm)", "10.5 (body, lesser curvature)", f(v, 2), r, "")
 
-    # Qualitative claims (NOTES §6)
+    # Qualitative claims (docs/paper-notes.md §6)
     q = []
     tc, tl = t0["(all)"]["T_c"][2], t0["(all)"]["T_l"][2]
     q.append(f"| circular forces exceed longitudinal ones | max T_c = {tc:.1f} vs max T_l = {tl:.1f} mN/cm (inflated); surface means {t0['(all)']['T_c'][1]:.1f} vs {t0['(all)']['T_l'][1]:.1f} | {'holds' if tc > tl else 'does not hold'} |")
@@ -155,16 +161,129 @@ def main(out):
     q.append(f"| the circular-layer wave spreads faster than the longitudinal one | activated area at 0.8 s: {c8:.3f} (c) vs {l8:.3f} (l); at the end {act.get('circular', math.nan):.3f} vs {act.get('longitudinal', math.nan):.3f} | {'not testable: no spreading' if not spread else ('holds' if c8 > l8 else 'does not hold')} |")
     q.append("| compression / wrinkles in cardia and pylorus | most wrinkled: " + ", ".join(f"{r} {v:.2f}" for r, v in top) + " | see the list |")
 
-    print("| § | quantity | paper | gastrosim | region | note |")
-    print("|---|---|---|---|---|---|")
-    print("\n".join(lines))
+    return lines, q, f"run: {s['scenario']}, status {s['status']}, t = {s['t_end']} s, grid {s['grid']}, rest φ = {rest:.2f} mV", s["grid"]
+
+
+def numbers(text):
+    """The numbers in a cell ("1.315", "62.19 / 65.80", "0.547 / 0.329")."""
+    return [v for v, _ in numbers_with_resolution(text)]
+
+
+def numbers_with_resolution(text):
+    """The numbers in a cell with the unit of their last printed digit."""
+    out = []
+    for tok in text.replace(",", " ").replace("/", " ").split():
+        try:
+            v = float(tok)
+        except ValueError:
+            continue
+        digits = len(tok.split(".")[1]) if "." in tok else 0
+        out.append((v, 10.0 ** -digits))
+    return out
+
+
+def change(coarse, fine):
+    """Largest relative change (%) between the numbers of two cells, or "—"."""
+    a, b = numbers(coarse), numbers(fine)
+    if not a or len(a) != len(b):
+        return "—"
+    worst = 0.0
+    for x, y in zip(a, b):
+        scale = max(abs(x), abs(y))
+        if scale > 0:
+            worst = max(worst, abs(y - x) / scale)
+    return f"{100 * worst:.1f} %"
+
+
+def celik(h, phi, formal=2.0):
+    """Observed order and fine-grid GCI (%) of three solutions, fine to coarse, written again
+    here as an independent check of `gastrosim converge`: Celik et al. (2008) for the order,
+    and the GCI with the order bounded by the formal one (Roy 2005: Fs = 1.25 and p = p_f
+    within 10 % of p_f, otherwise Fs = 3 and p = min(max(p, 0.5), p_f)). Returns
+    (behaviour, p, gci) with behaviour "monotone", "oscillatory", "diverging" or
+    "converged"."""
+    (h1, h2, h3), (f1, f2, f3) = h, phi
+    r21, r32 = h2 / h1, h3 / h2
+    e21, e32 = f2 - f1, f3 - f2
+    scale = max(abs(f1), abs(f2), abs(f3))
+    if abs(e21) <= 1e-12 * max(scale, 1e-300):
+        return "converged", None, 0.0
+    if abs(e32) <= 1e-12 * max(scale, 1e-300) or abs(e21 / e32) >= 1:
+        return "diverging", None, None
+    sgn = 1.0 if e32 / e21 > 0 else -1.0
+    p = abs(math.log(abs(e32 / e21))) / math.log(r21)
+    for _ in range(200):
+        q = math.log((r21 ** p - sgn) / (r32 ** p - sgn))
+        p_new = abs(math.log(abs(e32 / e21)) + q) / math.log(r21)
+        if abs(p_new - p) < 1e-12:
+            p = p_new
+            break
+        p = p_new
+    behaviour = "monotone" if sgn > 0 else "oscillatory"
+    if f1 == 0:
+        return behaviour, p, None
+    if abs(p - formal) <= 0.1 * formal:
+        pg, fs = formal, 1.25
+    else:
+        pg, fs = min(max(p, 0.5), formal), 3.0
+    return behaviour, p, fs * abs(e21 / f1) / (r21 ** pg - 1) * 100
+
+
+def refinement(cells, h):
+    """The worst GCI (%) over the numbers of a row's cells at three levels, with its order.
+    A number whose three values differ by at most one unit of the last printed digit is
+    converged to the printed digits."""
+    nums = [numbers_with_resolution(c) for c in cells]
+    if not nums[0] or any(len(n) != len(nums[0]) for n in nums):
+        return "—", "—"
+    worst = None
+    for k in range(len(nums[0])):
+        phi = [nums[2][k][0], nums[1][k][0], nums[0][k][0]]  # fine to coarse
+        res = max(n[k][1] for n in nums)
+        if max(phi) - min(phi) <= res * 1.0000001:
+            b, p, g = "to the printed digits", None, 0.0
+        else:
+            b, p, g = celik([h[2], h[1], h[0]], phi)
+        if g is None:
+            return b, "—"
+        if worst is None or g > worst[2]:
+            worst = (b, p, g)
+    b, p, g = worst
+    order = "—" if p is None else f"{p:.2f}"
+    if b == "to the printed digits":
+        return "≈ 0 (to the printed digits)", order
+    return f"{g:.1f} % ({b})", order
+
+
+def cli(outs):
+    runs = [main(o) for o in outs]
+    if len(runs) == 1:
+        lines, q, foot, _ = runs[0]
+        print("| § | quantity | paper | gastrosim | region | note |")
+        print("|---|---|---|---|---|---|")
+        for r in lines:
+            print("| " + " | ".join(r) + " |")
+        print()
+        print("| claim | measured | verdict |")
+        print("|---|---|---|")
+        print("\n".join(q))
+        print()
+        print(foot)
+        return
+    grids = [f"{g[0]} × {g[1]}" for *_, g in runs]
+    h = [1.0 / math.sqrt(g[0] * g[1]) for *_, g in runs]
+    three = len(runs) == 3
+    extra = " GCI, finest (worst number) | order |" if three else ""
+    print("| § | quantity | paper | " + " | ".join(grids) + " | change, last two |" + extra + " region (finest) |")
+    print("|---|---|---|" + "---|" * len(runs) + "---|" + ("---|---|" if three else "") + "---|")
+    for k, r in enumerate(runs[-1][0]):
+        cells = [run[0][k][3] for run in runs]
+        est = " | ".join(refinement(cells, h)) + " |" if three else ""
+        print(f"| {r[0]} | {r[1]} | {r[2]} | " + " | ".join(cells) + f" | {change(cells[-2], cells[-1])} | {est} {r[4]} |")
     print()
-    print("| claim | measured | verdict |")
-    print("|---|---|---|")
-    print("\n".join(q))
-    print()
-    print(f"run: {s['scenario']}, status {s['status']}, t = {s['t_end']} s, grid {s['grid']}, rest φ = {rest:.2f} mV")
+    for *_, foot, _ in runs:
+        print(foot)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "results")
+    cli(sys.argv[1:] or ["results"])

@@ -40,7 +40,7 @@
 //!
 //! Modern convention: φ is the absolute transmembrane potential (inside minus outside),
 //! ionic currents are outward positive, and the membrane equation is
-//! `C_m dφ/dt = −I_ion + i_stim`, so a positive `i_stim` depolarises (NOTES §1.6: only
+//! `C_m dφ/dt = −I_ion + i_stim`, so a positive `i_stim` depolarises (docs/paper-notes.md §1.6: only
 //! `−I_ion` is physical).
 
 /// Why a cell model could not be built from its parameters.

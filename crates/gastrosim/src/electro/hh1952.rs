@@ -1,7 +1,7 @@
 //! The Hodgkin–Huxley (1952) squid giant axon, in the modern sign convention
 //! (absolute potential, rest ≈ −65 mV, outward current positive). A reference excitable
 //! model with published behaviour, used to verify the propagation operators
-//! (NOTES §6: conduction velocity 18.8 m/s at 18.5 °C).
+//! (docs/paper-notes.md §6: conduction velocity 18.8 m/s at 18.5 °C).
 //!
 //! ```text
 //! C_m dφ/dt = −I_ion + i_stim
@@ -47,7 +47,7 @@ pub struct Hh1952Params {
     /// Leak reversal potential E_L (mV). Default −54.387 (sets the rest at ≈ −65 mV).
     pub e_l: f64,
     /// Temperature (°C); rates scale by 3^((T − 6.3)/10). Default 18.5 (the temperature
-    /// of the published 18.8 m/s conduction velocity, NOTES §6).
+    /// of the published 18.8 m/s conduction velocity, docs/paper-notes.md §6).
     pub temperature_c: f64,
 }
 

@@ -1,6 +1,6 @@
 //! The Nagumo (bistable) reaction `∂u/∂t = D ∇²u + k u (1 − u)(u − a)`, a reference model
 //! whose travelling front has the exact speed `c = √(2Dk) (1/2 − a)`; it verifies the
-//! propagation operators and the splitting (NOTES §6). `u` is dimensionless; in the tissue
+//! propagation operators and the splitting (docs/paper-notes.md §6). `u` is dimensionless; in the tissue
 //! `C_m = 1` so that `D = σ` (cm²/ms for σ in mS).
 
 use super::cell::{CellModel, MAX_CURRENTS, MAX_STATE};

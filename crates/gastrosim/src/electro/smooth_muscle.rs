@@ -1,7 +1,7 @@
 //! The paper's Hodgkin–Huxley-type smooth-muscle cell (eqs 12–13), with the slow
 //! calcium-channel gate z (eq 9) and free cytosolic calcium (eq 8).
 //!
-//! # Equations (as implemented; modern sign convention, NOTES §1.5–1.7)
+//! # Equations (as implemented; modern sign convention, docs/paper-notes.md §1.5–1.7)
 //!
 //! ```text
 //! C_m dφ/dt = −I_ion + i_stim                                              (eq 14, −I_ion)
@@ -17,13 +17,13 @@
 //! d[Ca]/dt = k_in z (φ_Ca − φ)/(1 + ζ [Ca]) − k_out [Ca]                    (eq 8)
 //! ```
 //!
-//! Corrections of the printed eq 13 (NOTES §1.5): the modern convention (α_m, α_n increase
+//! Corrections of the printed eq 13 (docs/paper-notes.md §1.5): the modern convention (α_m, α_n increase
 //! with depolarisation), β_m with the minus sign and the `/38` bracket, β_n with `/80`
 //! instead of a slope of 1/mV, and separate offsets for α_h and β_h (and, for symmetry,
 //! for every rate). The rate coefficients (0.005, 0.2, 0.014, …) are the printed ones, in
 //! 1/ms. The removable singularities of α_m, α_n go through [`super::cell::vtrap`].
 //!
-//! **Units of eq 8** (NOTES §1.7): the paper's calcium equation reads in 1/s — influx
+//! **Units of eq 8** (docs/paper-notes.md §1.7): the paper's calcium equation reads in 1/s — influx
 //! coefficient 0.2 µM/(s·mV), loss rate 0.3 s⁻¹ (= Plant's ρ = 0.0003 ms⁻¹). Internally
 //! time is ms, so the printed values are `k_ca_in = 0.2e-3 µM/(ms·mV)` and
 //! `k_ca_out = 0.3e-3 ms⁻¹`; τ_z is stored in ms. Calcium does not feed back on φ in the
@@ -128,23 +128,23 @@ impl Default for SmoothMuscleParams {
     /// (rate coefficients, eq 9's s_z and φ_z, eq 8's loss rate).
     fn default() -> Self {
         Self {
-            c_m: 1.0,           // µF/cm², NOTES §4
+            c_m: 1.0,           // µF/cm², docs/paper-notes.md §4
             g_na: 31.0,         // mS/cm², calibrated: spike 65–70 mV above rest
             g_k: 23.0,          // mS/cm², calibrated with g_na (repolarisation, monostability)
             g_cl: 0.32,         // mS/cm², calibrated: membrane time constant ≈ 3 ms at rest
-            phi_na: 60.0,       // mV, NOTES §4
+            phi_na: 60.0,       // mV, docs/paper-notes.md §4
             phi_k: -90.0,       // mV, Nernst at 37 °C for [K]o 4.5 mM, [K]i 140 mM
             phi_cl: -84.0,      // mV, calibrated: sets the rest at −84.0 mV (Ca constraint)
-            phi_alpha_m: -40.0, // mV, NOTES §4 (HH value)
-            phi_beta_m: -65.0,  // mV, NOTES §4 (HH value)
+            phi_alpha_m: -40.0, // mV, docs/paper-notes.md §4 (HH value)
+            phi_beta_m: -65.0,  // mV, docs/paper-notes.md §4 (HH value)
             phi_alpha_h: -73.0, // mV, calibrated
             phi_beta_h: -31.0,  // mV, calibrated
             phi_alpha_n: -66.0, // mV, calibrated
             phi_beta_n: -76.0,  // mV, calibrated
             phi_z: -42.0,       // mV, printed in eq 9
             s_z: 0.15,          // 1/mV, printed in eq 9
-            tau_z: 200.0, // ms, calibrated (NOTES range 0.2–5 s; shortest → sharpest train response)
-            phi_ca: 130.0, // mV, Nernst at 37 °C for 2 mM / 0.1 µM (NOTES 100–140)
+            tau_z: 200.0, // ms, calibrated (paper-notes §4 range 0.2–5 s; shortest → sharpest train response)
+            phi_ca: 130.0, // mV, Nernst at 37 °C for 2 mM / 0.1 µM (paper-notes §4: 100–140)
             zeta: 0.5,    // 1/µM, calibrated (half-inhibition at 2 µM)
             k_ca_in: 6.0e-5, // µM/(ms·mV) = 0.060 µM/(s·mV), calibrated (paper 0.2, see docs)
             k_ca_out: 3.0e-4, // 1/ms = 0.3 s⁻¹, printed in eq 8

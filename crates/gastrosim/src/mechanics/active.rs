@@ -2,10 +2,10 @@
 //!
 //! `T^a([Ca²⁺]) = 0` for `[Ca²⁺] ≤ ca_min`, `P([Ca²⁺]) − P(ca_min)` on `(ca_min, ca_max]` and
 //! `P(ca_max) − P(ca_min)` above, with `P(c) = c7 + c8 c⁴ + c9 c³ + c10 c² + c11 c` (c in µM).
-//! The printed law (`T^a(λ_c)`, and `max T^a` as a separate constant) is corrected as in NOTES
-//! §1.4: the force depends on the layer's own calcium, and subtracting `P(ca_min)` and taking
+//! The printed law (`T^a(λ_c)`, and `max T^a` as a separate constant) is corrected as in
+//! docs/paper-notes.md §1.4: the force depends on the layer's own calcium, and subtracting `P(ca_min)` and taking
 //! the plateau as `P(ca_max) − P(ca_min)` makes it continuous for any coefficients. The
-//! default coefficients (NOTES §4) fit a Hill curve (K = 0.4 µM, n = 2) rising from 0 at
+//! default coefficients (docs/paper-notes.md §4) fit a Hill curve (K = 0.4 µM, n = 2) rising from 0 at
 //! 0.1 µM to 10 mN/cm at 1 µM, monotone in between (checked by `validate`).
 
 use crate::params::{Checks, ParamErrors};

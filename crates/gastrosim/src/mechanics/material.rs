@@ -4,7 +4,7 @@
 //! the metric `a_αβ = r,α · r,β` of a quadrature corner, given the reference metric `A_αβ`,
 //! together with `S^αβ = ∂(ρ0W)/∂a_αβ` (with `a12` counted once). Fibre stretches are
 //! `λ_c = √(a11/A11)` (circular layer, along s̃1) and `λ_l = √(a22/A22)` (longitudinal layer,
-//! along s̃2) — NOTES §1.1 — and the nominal fibre force (per unit reference length, the
+//! along s̃2) — docs/paper-notes.md §1.1 — and the nominal fibre force (per unit reference length, the
 //! paper's `T`) conjugate to `λ_α` is `T_α = ∂(ρ0W)/∂λ_α = 2 λ_α A_αα S^αα`.
 
 use crate::params::{Checks, ParamErrors};
@@ -77,7 +77,7 @@ pub enum LawKind {
 
 /// The membrane material (the scenario's `[material]` table, deserialized as it is): the law,
 /// its constants, the areal density and the viscosity of eq 1. The one place the default
-/// constants (NOTES §4) are written; the scenario defaults and the tests read them from here.
+/// constants (docs/paper-notes.md §4) are written; the scenario defaults and the tests read them from here.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MaterialParams {
@@ -113,7 +113,7 @@ pub struct MaterialParams {
 }
 
 impl Default for MaterialParams {
-    /// The starting set of NOTES §4.
+    /// The starting set of docs/paper-notes.md §4.
     fn default() -> Self {
         Self {
             law: LawKind::Miftahof,
@@ -386,7 +386,7 @@ impl MembraneLaw for Miftahof {
 
 /// Incompressible neo-Hookean membrane: `ρ0W = (μH/2)(tr C + 1/det C − 3)` with the 2D right
 /// Cauchy–Green tensor `C = A⁻¹a`: `tr C = A^{αβ} a_αβ`, `det C = a/A`. Used for the
-/// closed-end tube benchmark (NOTES §6).
+/// closed-end tube benchmark (docs/paper-notes.md §6).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NeoHookean {
     /// μH: shear modulus × thickness (mN/cm).
@@ -509,7 +509,7 @@ mod tests {
 
     #[test]
     fn paper_law_reproduces_the_calibration_point() {
-        // NOTES §4: λ_l = 1.35, λ_c = 1.24 give T_c ≈ 34.7 mN/cm (the paper's max T_c).
+        // docs/paper-notes.md §4: λ_l = 1.35, λ_c = 1.24 give T_c ≈ 34.7 mN/cm (the paper's max T_c).
         let (tc, tl) = paper(Wrinkling::None).fibre_tensions(1.24, 1.35);
         assert!((tc - 34.69).abs() < 0.05, "T_c = {tc}");
         assert!(tl > 0.0);

@@ -1,6 +1,6 @@
 //! Membrane mechanics of the shell (paper eqs 1–6 and 15, corrected as in `docs/model.md`).
 //!
-//! The equation of motion (eq 1) is used in its variational form (NOTES §1.3):
+//! The equation of motion (eq 1) is used in its variational form (docs/paper-notes.md §1.3):
 //!
 //! `m_i ẍ_i = −∂E/∂x_i − ∂R/∂ẋ_i + p ∂V/∂x_i`,
 //!

@@ -118,7 +118,7 @@ pub const CASES: &[Case] = &[
     },
     Case {
         name: "mechanics/neo-hookean-tube",
-        what: "closed-end neo-Hookean tube at P/(μH/R) = 0.323626: λθ = 1.1 (NOTES §6)",
+        what: "closed-end neo-Hookean tube at P/(μH/R) = 0.323626: λθ = 1.1 (docs/paper-notes.md §6)",
         run: mechanics::neo_hookean_tube,
     },
     Case {

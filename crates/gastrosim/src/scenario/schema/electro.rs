@@ -55,7 +55,7 @@ impl LayerSpec {
         }
     }
     /// The monodomain (harmonic) effective conductivity σ_iσ_o/(σ_i+σ_o) per direction:
-    /// exact when the anisotropy ratios are equal (NOTES §2).
+    /// exact when the anisotropy ratios are equal (docs/paper-notes.md §2).
     pub fn effective(&self, fibre: FibreDirection) -> Conductivity {
         let h = |a: f64, b: f64| a * b / (a + b);
         Conductivity {

@@ -84,7 +84,7 @@ pub struct GeometrySpec {
     /// Revolution: meridian profile `[[z, r], …]` (cm).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub profile_cm: Option<Vec<[f64; 2]>>,
-    /// Stomach: nodes `[[x, y, a, b], …]` (mm); default: the scaffold of NOTES §5 + cardia.
+    /// Stomach: nodes `[[x, y, a, b], …]` (mm); default: the scaffold of docs/paper-notes.md §5 + cardia.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nodes_mm: Option<Vec<[f64; 4]>>,
     /// Named along-bands `[{name, upto}, …]` (fractions of the along-coordinate). Default:
