@@ -242,17 +242,24 @@ fn run_cmd(
             match (&s.electro, s.equilibrium_residual) {
                 (Some(e), _) => {
                     println!(
-                        "model       {}  dt {} ms  sub-steps {:?}",
-                        e.model, e.dt_ms, e.substeps
+                        "model       {}, dt {} ms, Euler-equivalent propagation sub-steps per step: {}",
+                        e.model,
+                        e.dt_ms,
+                        per_layer(&e.substeps, |n| n.to_string())
                     );
                     println!(
-                        "activated   {:?} (threshold {})",
-                        e.activated_fraction, e.activation_threshold
+                        "activated   {} of the surface (φ above {:.2} mV)",
+                        per_layer(&e.activated_fraction, |a| format!("{a:.3}")),
+                        e.activation_threshold
                     );
                     for (name, p) in &e.probes {
                         println!(
-                            "probe       {name:<12} node {:?} ({}) activation (s): {:?}",
-                            p.node, p.region, p.activation_s
+                            "probe       {name:<12} node [{}, {}] ({}) activated at {}",
+                            p.node[0],
+                            p.node[1],
+                            p.region,
+                            per_layer(&p.activation_s, |t| t
+                                .map_or("never".to_string(), |t| format!("{t:.4} s")))
                         );
                     }
                 }
@@ -281,11 +288,16 @@ fn run_cmd(
                         "{} mechanics steps per electrical step",
                         c.mech_steps_per_macro_step
                     )
+                } else if c.ep_steps_per_mech_step == 1 {
+                    "one electrical step per mechanics step".to_string()
                 } else {
-                    format!("{} electrical steps each", c.ep_steps_per_mech_step)
+                    format!(
+                        "{} electrical steps per mechanics step",
+                        c.ep_steps_per_mech_step
+                    )
                 };
                 println!(
-                    "coupled     mechanics dt {:.3} ms (elastic limit {:.3} ms at the start), {per}, halved {} times; final {:.1} mL at {:.4} kPa",
+                    "coupled     mechanics dt {:.3} ms (elastic limit {:.3} ms at the start), {per}, step halvings {}; final {:.1} mL at {:.4} kPa",
                     c.dt_mech_ms, c.mech_limit_ms, c.mech_step_halvings, s.volume_ml, s.pressure_kpa
                 );
                 println!(
@@ -485,6 +497,14 @@ fn converge_cmd(
     Ok(())
 }
 
+/// `circular 1.000, longitudinal 0.866`: one entry per layer, in the map's order.
+fn per_layer<T>(map: &std::collections::BTreeMap<String, T>, f: impl Fn(&T) -> String) -> String {
+    map.iter()
+        .map(|(layer, v)| format!("{layer} {}", f(v)))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// `x` to 5 significant digits, plainly between 1e-3 and 1e5.
 fn significant(x: f64) -> String {
     let a = x.abs();
@@ -577,6 +597,13 @@ fn cell_cmd(model: &str, out: &std::path::Path, set: &[String]) -> Result<(), Fa
 }
 
 fn main() {
+    // A closed pipe (`gastrosim cell | head -1`) ends the process quietly, as for other
+    // Unix tools, instead of a panic in `println!`. Rust ignores SIGPIPE by default.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)

@@ -686,3 +686,35 @@ fn converge_reports_orders_and_gcis() {
         "time.mode = relax has no physical time",
     );
 }
+
+/// The run report names layers and units plainly (no Rust debug syntax such as `Some(…)`),
+/// and a closed pipe ends the process without a panic (`gastrosim cell | head -1`).
+#[test]
+fn terminal_output_is_plain_and_survives_a_closed_pipe() {
+    let dir = tempfile::tempdir().unwrap();
+    let hh = dir.path().join("hh");
+    let o = run(&[
+        "run",
+        "--scenario",
+        "cable-hh1952",
+        "--out",
+        hh.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = String::from_utf8_lossy(&o.stdout);
+    for leak in ["Some(", "None", "{\""] {
+        assert!(!s.contains(leak), "{leak} in: {s}");
+    }
+    assert!(s.contains("activated at longitudinal 0.00"), "{s}");
+    assert!(s.contains("(φ above -20.00 mV)"), "{s}");
+    let mut child = bin()
+        .args(["cell", "--out", dir.path().join("cell").to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+}
