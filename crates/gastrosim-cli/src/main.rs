@@ -149,10 +149,8 @@ impl Bar {
         let bar = std::io::stderr().is_terminal().then(|| {
             let b = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
             b.set_style(
-                ProgressStyle::with_template(
-                    "{spinner} [{elapsed_precise}] {bar:30} ETA {eta} {msg}",
-                )
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {msg}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
             );
             b
         });
@@ -170,32 +168,43 @@ impl Bar {
 
 impl Observer for Bar {
     fn progress(&mut self, p: &Progress) {
-        let mut msg = match p.t_end_s {
-            Some(end) => format!("{}: t = {:.3}/{:.3} s", p.phase, p.t_s, end),
-            None => format!("{}: pseudo-time {:.3} s", p.phase, p.t_s),
+        let mut msg = match (p.t_end_s, p.tolerance) {
+            (Some(end), _) => format!("{}: t = {:.3}/{:.3} s", p.phase, p.t_s, end),
+            (None, Some(_)) => format!("{}: pseudo-time {:.3} s", p.phase, p.t_s),
+            (None, None) => format!("{}: t = {:.3} s", p.phase, p.t_s),
         };
         msg += &format!(
             "  steps {}  {:.0} steps/s  dt {:.2e} s",
             p.steps, p.steps_per_s, p.dt_s
         );
-        if let Some(r) = p.residual {
-            msg += &format!("  residual {r:.2e}");
+        match (p.residual.filter(|r| r.is_finite()), p.tolerance) {
+            (Some(r), Some(tol)) => msg += &format!("  residual {r:.2e} → {tol:.0e}"),
+            (Some(r), None) => msg += &format!("  residual {r:.2e}"),
+            (None, Some(tol)) => msg += &format!("  residual — → {tol:.0e}"),
+            (None, None) => {}
         }
+        // The ETA from the measured rate of the phase's own progress (time to its end, or
+        // the residual's decade-by-decade fall to the tolerance); none until it moved.
+        let eta = p
+            .fraction
+            .filter(|f| *f > 0.02 && *f < 1.0 && p.wall_s > 0.0)
+            .map(|f| p.wall_s * (1.0 / f - 1.0));
         match &self.bar {
             Some(b) => {
-                let f = p.t_end_s.map_or(0.0, |end| p.t_s / end);
-                b.set_position((1000.0 * f).min(1000.0) as u64);
-                b.set_message(msg);
+                b.set_position((1000.0 * p.fraction.unwrap_or(0.0)).min(1000.0) as u64);
+                b.set_message(match eta {
+                    Some(e) => format!("{msg}  ETA {}", human_s(e)),
+                    None => format!("{msg}  ETA —"),
+                });
             }
             None => {
                 if self.last_log.elapsed().as_secs_f64() >= 5.0 {
                     self.last_log = std::time::Instant::now();
-                    match p.t_end_s {
-                        Some(end) if p.t_s > 0.0 => {
-                            let eta = p.wall_s * (end / p.t_s - 1.0);
-                            tracing::info!("{msg}  wall {:.1} s  ETA {:.0} s", p.wall_s, eta);
+                    match eta {
+                        Some(e) => {
+                            tracing::info!("{msg}  wall {:.1} s  ETA {}", p.wall_s, human_s(e))
                         }
-                        _ => tracing::info!("{msg}  wall {:.1} s", p.wall_s),
+                        None => tracing::info!("{msg}  wall {:.1} s", p.wall_s),
                     }
                 }
             }
@@ -495,6 +504,17 @@ fn converge_cmd(
         });
     }
     Ok(())
+}
+
+/// A duration for a person: `42 s`, `3.5 min`, `1.2 h`.
+fn human_s(s: f64) -> String {
+    if s < 90.0 {
+        format!("{s:.0} s")
+    } else if s < 5400.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
 }
 
 /// `circular 1.000, longitudinal 0.866`: one entry per layer, in the map's order.

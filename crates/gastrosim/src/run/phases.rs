@@ -15,7 +15,7 @@ use crate::output::summary::{electro_summary, CouplingSummary};
 use crate::output::{write_atomic, OutputError};
 use crate::scenario::{PressureKind, Scenario};
 use crate::simulation::{
-    Callback, Clock, Control, Limit, Next, Observer, Outcome, ProgressReporter, Schedule,
+    Callback, Clock, Control, Goal, Limit, Next, Observer, Outcome, ProgressReporter, Schedule,
     Simulation, Status, Stopped,
 };
 use crate::units;
@@ -57,15 +57,11 @@ fn run_reporting<'a, M: Model + 'a>(
     mut sim: Simulation<'a, M>,
     obs: &'a mut dyn Observer,
     phase: &'static str,
-    t_end_s: Option<f64>,
+    goal: Goal,
 ) -> (M, Outcome<M::Error>) {
     sim.add_callback(
         Schedule::every_wall_s(PROGRESS_EVERY_S),
-        ProgressReporter {
-            observer: obs,
-            phase,
-            t_end_s,
-        },
+        ProgressReporter::new(obs, phase, goal),
     );
     sim.run();
     let (model, outcome) = sim.finish();
@@ -154,7 +150,12 @@ pub(super) fn run_mechanics(
             sim.add_callback(Schedule::every_steps(10), Equilibrium { tolerance, ramp });
         }
         let phase = if dynamic { "dynamics" } else { "relaxation" };
-        run_reporting(sim, obs, phase, dynamic.then_some(t_end_s))
+        let goal = if dynamic {
+            Goal::Time(t_end_s)
+        } else {
+            Goal::Residual(tolerance)
+        };
+        run_reporting(sim, obs, phase, goal)
     };
     let c = Conclusion::new(&resolved, out, start, Phase::Mechanics);
     c.conclude(surf, &model, outcome, Sections::default())
@@ -223,7 +224,7 @@ pub(super) fn run_frozen(
             Stopped::complete()
         });
         add_writers(&mut sim, &resolved, &surf, out, &probes);
-        run_reporting(sim, obs, "electrical", Some(t_end_s))
+        run_reporting(sim, obs, "electrical", Goal::Time(t_end_s))
     };
     let electro = electro_summary(model.tissue(), &probes, &surf);
     let c = Conclusion::new(&resolved, out, start, Phase::Frozen);
@@ -286,7 +287,7 @@ pub fn relax(
         ))
     })
     .add_callback(Schedule::every_steps(10), Equilibrium { tolerance, ramp });
-    let (model, outcome) = run_reporting(sim, obs, phase, None);
+    let (model, outcome) = run_reporting(sim, obs, phase, Goal::Residual(tolerance));
     match outcome.failure {
         Some(f) => Err(f),
         None => Ok(model),
@@ -629,7 +630,7 @@ pub(super) fn run_electromechanical(
             Schedule::at_ms(o.maps_at_s.iter().map(|s| s * units::SECOND)),
             maps,
         );
-        run_reporting(sim, obs, "coupled", Some(t_end_s))
+        run_reporting(sim, obs, "coupled", Goal::Time(t_end_s))
     };
     let (budget, energy_change, energy_balance_residual) = em.energy_balance();
     let envelope = regions.envelope().regions.clone();

@@ -22,7 +22,7 @@ mod progress;
 pub mod schedule;
 
 pub use callback::{Callback, Clock, Control, Done, End, FnCallback, Next};
-pub use progress::{Observer, Progress, ProgressReporter, Silent};
+pub use progress::{Goal, Observer, Progress, ProgressReporter, Silent};
 pub use schedule::Schedule;
 
 use crate::model::{Model, NonFinite};
