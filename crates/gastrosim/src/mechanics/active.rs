@@ -77,6 +77,14 @@ impl ForceLength {
     pub fn is_on(&self) -> bool {
         self.width > 0.0
     }
+    /// The applied fibre forces `[T^a_c f(λ_c), T^a_l f(λ_l)]` of the calcium-activated
+    /// forces `ta` at the fibre stretches `lambda`.
+    pub fn applied(&self, ta: [f64; 2], lambda: [f64; 2]) -> [f64; 2] {
+        [
+            ta[0] * self.factor(lambda[0]),
+            ta[1] * self.factor(lambda[1]),
+        ]
+    }
     /// `f(λ)`.
     #[inline(always)]
     pub fn factor(&self, lambda: f64) -> f64 {

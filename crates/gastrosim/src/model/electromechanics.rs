@@ -302,7 +302,7 @@ impl Electromechanics {
         self.ta
             .iter()
             .zip(&stretch)
-            .map(|(t, l)| [t[0] * fl.factor(l[0]), t[1] * fl.factor(l[1])])
+            .map(|(t, l)| fl.applied(*t, *l))
             .collect()
     }
 
@@ -427,9 +427,11 @@ impl Model for Electromechanics {
             return;
         }
         let nf = self.stepper.node_fields();
-        let ta = self.applied_active_forces();
+        let fl = self.stepper.membrane().force_length;
         for &k in nodes {
-            layer_values(&self.tissue, k, Some(&ta), out);
+            // The applied force at the probe node only (the node fields hold its stretches).
+            let ta = fl.applied(self.ta[k], [nf.lambda_c[k], nf.lambda_l[k]]);
+            layer_values(&self.tissue, k, Some(ta), out);
             membrane_values(&nf, k, out);
         }
     }

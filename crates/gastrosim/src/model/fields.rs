@@ -248,7 +248,7 @@ pub(crate) fn layer_quantities(tissue: &Tissue<Cell>, with_active: bool) -> Vec<
 pub(crate) fn layer_values(
     tissue: &Tissue<Cell>,
     k: usize,
-    ta: Option<&[[f64; 2]]>,
+    ta: Option<[f64; 2]>,
     out: &mut Vec<f64>,
 ) {
     for layer in tissue.layers() {
@@ -257,7 +257,7 @@ pub(crate) fn layer_values(
             out.push(layer.state_at(v, k));
         }
         if let Some(ta) = ta {
-            out.push(ta[k][layer.kind().slot()]);
+            out.push(ta[layer.kind().slot()]);
         }
     }
 }
