@@ -105,6 +105,16 @@ enum Cmd {
         #[arg(long)]
         fresh: bool,
     },
+    /// Benchmark the electrical kernels (64² … 1024² nodes per layer) and the HH-1952 cable at
+    /// one thread and at all threads: a table, and `bench.json` with the machine's description.
+    Bench {
+        /// Only 64² and 256², shorter timings (a minute; for CI).
+        #[arg(long)]
+        quick: bool,
+        /// Where to write the JSON report.
+        #[arg(long, default_value = "bench.json")]
+        out: PathBuf,
+    },
     /// Run every quick verification case (mechanics, electrophysiology, coupling) and print
     /// a table; exits with 1 if any check fails.
     Verify {
@@ -251,9 +261,14 @@ fn run_cmd(
             match (&s.electro, s.equilibrium_residual) {
                 (Some(e), _) => {
                     println!(
-                        "model       {}, dt {} ms, Euler-equivalent propagation sub-steps per step: {}",
+                        "model       {}, dt {} ms, propagation {} with {} splitting, operator applications per step: {}",
                         e.model,
                         e.dt_ms,
+                        e.propagation_scheme.name(),
+                        match e.splitting {
+                            gastrosim::electro::Splitting::Strang => "Strang",
+                            gastrosim::electro::Splitting::Godunov => "Godunov",
+                        },
                         per_layer(&e.substeps, |n| n.to_string())
                     );
                     println!(
@@ -538,6 +553,61 @@ fn significant(x: f64) -> String {
     }
 }
 
+/// The CPU model and core count of this machine (Linux; "unknown" elsewhere).
+fn machine() -> serde_json::Value {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|v| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    serde_json::json!({
+        "cpu": cpu,
+        "cores": cores,
+        "os": std::env::consts::OS,
+        "arch": std::env::consts::ARCH,
+        "gastrosim_version": env!("CARGO_PKG_VERSION"),
+    })
+}
+
+fn bench_cmd(quick: bool, out: &std::path::Path) -> Result<(), Failure> {
+    let threads = rayon::current_num_threads();
+    let fail = |code: i32| move |e: String| Failure { code, msg: e };
+    let rows = gastrosim::bench::run(gastrosim::bench::Options { quick }, threads)
+        .map_err(|e| e.to_string())
+        .map_err(fail(1))?;
+    println!(
+        "{:<50} {:>11} {:>8} {:>7} {:>10} {:>14} {:>14}  note",
+        "case", "grid", "nodes", "threads", "wall (s)", "node-steps/s", "per thread"
+    );
+    for r in &rows {
+        println!(
+            "{:<50} {:>11} {:>8} {:>7} {:>10.4} {:>14.3e} {:>14.3e}  {}",
+            r.case,
+            format!("{}×{}", r.grid[0], r.grid[1]),
+            r.nodes,
+            r.threads,
+            r.wall_s,
+            r.node_steps_per_s,
+            r.per_thread,
+            r.note
+        );
+    }
+    let report = serde_json::json!({ "machine": machine(), "quick": quick, "rows": rows });
+    let text = serde_json::to_string_pretty(&report)
+        .map_err(|e| e.to_string())
+        .map_err(fail(1))?;
+    std::fs::write(out, text + "\n")
+        .map_err(|e| format!("--out {}: cannot write: {e}", out.display()))
+        .map_err(fail(1))?;
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
 fn verify_cmd(only: Option<&str>) -> Result<(), Failure> {
     use gastrosim::verify::{run_cases, CASES};
     if let Some(f) = only {
@@ -633,7 +703,27 @@ fn main() {
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
         )
         .init();
-    let result = match cli.cmd.unwrap_or(Cmd::Run {
+    // Everything runs on a worker of one thread pool, so that a parallel loop that finds too
+    // little work for a second thread runs in place instead of being handed from the main
+    // thread to the pool and back (measured on the HH-1952 cable: about 15 % of the run in
+    // thread hand-offs and `sched_yield` before). RAYON_NUM_THREADS sets the size.
+    let pool = match rayon::ThreadPoolBuilder::new().build() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: cannot start the worker threads: {e}");
+            std::process::exit(1);
+        }
+    };
+    let result = pool.install(|| dispatch(cli.cmd));
+    if let Err(f) = result {
+        eprintln!("error: {}", f.msg);
+        std::process::exit(f.code);
+    }
+}
+
+/// Run one command.
+fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
+    match cmd.unwrap_or(Cmd::Run {
         file: None,
         scenario: None,
         out: PathBuf::from("results"),
@@ -691,15 +781,12 @@ fn main() {
         } => load(&file, &scenario, &set)
             .and_then(|s| converge_cmd(&s, &axis, levels, ratio, times, &out, fresh)),
         Cmd::Verify { only } => verify_cmd(only.as_deref()),
+        Cmd::Bench { quick, out } => bench_cmd(quick, &out),
         Cmd::Scenarios => {
             for (name, desc, _) in BUILTINS {
                 println!("{name:<14} {desc}");
             }
             Ok(())
         }
-    };
-    if let Err(f) = result {
-        eprintln!("error: {}", f.msg);
-        std::process::exit(f.code);
     }
 }

@@ -30,10 +30,12 @@
 //! Internal units (see `docs/model.md`): length cm, time ms, force mN, mass 1e-4 g
 //! (= mN·ms²/cm), tension mN/cm, pressure mN/cm² (= 10 Pa). Conversions live in [`units`].
 
+pub mod bench;
 pub mod converge;
 pub mod electro;
 pub mod geometry;
 pub mod grid;
+pub mod krylov;
 pub mod mechanics;
 pub mod model;
 pub mod output;

@@ -129,6 +129,20 @@ pub trait CellModel: Sync + Send + Clone {
     /// start φ, then φ with the updated gates).
     fn step(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64);
 
+    /// The adjoint of [`CellModel::step`]: its sub-flows in the reverse order (φ with the
+    /// gates frozen first, then the φ-frozen flow), so that `step(dt/2)` followed by
+    /// `step_adjoint(dt/2)` is the symmetric (second-order) composition that the Strang
+    /// splitting of the tissue needs around a propagation step. The default is `step`
+    /// (right for a model with one sub-flow).
+    fn step_adjoint(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
+        self.step(y, dt, i_stim)
+    }
+
+    /// Build lookup tables ([`super::lut`]) of the step's potential-dependent coefficients
+    /// for steps of exactly the lengths `dts` (ms); steps of other lengths keep the exact
+    /// formulas. The default builds none.
+    fn prepare_step_tables(&mut self, _dts: &[f64]) {}
+
     /// The total ionic current density I_ion (µA/cm², outward positive) at state `y`.
     /// The membrane equation is `C_m dφ/dt = −I_ion + i_stim`.
     fn i_ion(&self, y: &[f64; MAX_STATE]) -> f64;

@@ -191,6 +191,12 @@ impl SurfaceDiffusion {
         });
     }
 
+    /// The 9-point rows of `L` (already divided by the nodal area): slot `(di+1) + 3(dj+1)`
+    /// is the coefficient of node `(i+di, j+dj)`.
+    pub fn stencil(&self) -> &[[f64; 9]] {
+        &self.stencil
+    }
+
     /// Nodal current areas (cm²) used as control volumes.
     pub fn areas(&self) -> &[f64] {
         &self.area

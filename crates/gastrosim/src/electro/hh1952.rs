@@ -26,6 +26,7 @@
 use super::cell::{
     phi_exponential, rush_larsen, vtrap, CellError, CellModel, GateRates, MAX_CURRENTS, MAX_STATE,
 };
+use super::lut::{self, StepTable, StepTables, MAX_COLUMNS};
 use crate::params::{Checks, ParamErrors};
 
 /// Parameters of the Hodgkin–Huxley 1952 model (scenario key names = field names).
@@ -88,6 +89,8 @@ pub struct Hh1952 {
     /// 3^((T − 6.3)/10).
     phi_t: f64,
     rest: [f64; MAX_STATE],
+    /// Lookup tables of the gate updates, per step length (none unless prepared).
+    tables: StepTables,
 }
 
 impl Hh1952 {
@@ -99,6 +102,7 @@ impl Hh1952 {
             p,
             phi_t,
             rest: [0.0; MAX_STATE],
+            tables: StepTables::default(),
         };
         m.rest = m.compute_rest()?;
         Ok(m)
@@ -161,6 +165,35 @@ impl Hh1952 {
         Ok(y)
     }
 
+    /// The gate sub-flow over `dt` with φ frozen (Rush–Larsen), from the table when one was
+    /// built for `dt` and φ is inside it.
+    #[inline(always)]
+    fn gates_flow(&self, y: &mut [f64; MAX_STATE], dt: f64) {
+        if let Some(t) = self.tables.get(dt) {
+            let mut c = [0.0; MAX_COLUMNS];
+            if t.lookup(y[0], &mut c) {
+                y[1] = c[0] + c[1] * y[1];
+                y[2] = c[2] + c[3] * y[2];
+                y[3] = c[4] + c[5] * y[3];
+                return;
+            }
+        }
+        let r = self.rates(y[0]);
+        y[1] = rush_larsen(y[1], r.alpha_m, r.beta_m, dt);
+        y[2] = rush_larsen(y[2], r.alpha_h, r.beta_h, dt);
+        y[3] = rush_larsen(y[3], r.alpha_n, r.beta_n, dt);
+    }
+
+    /// The φ sub-flow over `dt` with the gates frozen (exact).
+    #[inline(always)]
+    fn phi_flow(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
+        let p = &self.p;
+        let (g_na, g_k) = self.conductances(y);
+        let g = g_na + g_k + p.g_l;
+        let g_e = g_na * p.e_na + g_k * p.e_k + p.g_l * p.e_l;
+        y[0] = phi_exponential(y[0], g, g_e, i_stim, p.c_m, dt);
+    }
+
     #[inline]
     fn conductances(&self, y: &[f64; MAX_STATE]) -> (f64, f64) {
         let (m, h, n) = (y[1], y[2], y[3]);
@@ -204,17 +237,26 @@ impl CellModel for Hh1952 {
 
     #[inline]
     fn step(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
-        let p = &self.p;
-        // 1. gates: exact flow with φ frozen at the step's start (Rush–Larsen)
-        let r = self.rates(y[0]);
-        y[1] = rush_larsen(y[1], r.alpha_m, r.beta_m, dt);
-        y[2] = rush_larsen(y[2], r.alpha_h, r.beta_h, dt);
-        y[3] = rush_larsen(y[3], r.alpha_n, r.beta_n, dt);
-        // 2. φ: exact flow with the (updated) gates frozen
-        let (g_na, g_k) = self.conductances(y);
-        let g = g_na + g_k + p.g_l;
-        let g_e = g_na * p.e_na + g_k * p.e_k + p.g_l * p.e_l;
-        y[0] = phi_exponential(y[0], g, g_e, i_stim, p.c_m, dt);
+        // 1. gates: exact flow with φ frozen at the step's start (Rush–Larsen); 2. φ: exact
+        // flow with the (updated) gates frozen.
+        self.gates_flow(y, dt);
+        self.phi_flow(y, dt, i_stim);
+    }
+
+    #[inline]
+    fn step_adjoint(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
+        self.phi_flow(y, dt, i_stim);
+        self.gates_flow(y, dt);
+    }
+
+    /// Tables over −150 … 150 mV at 0.05 mV (6000 rows of the (a, b) pairs of m, h, n).
+    fn prepare_step_tables(&mut self, dts: &[f64]) {
+        for &dt in dts {
+            let t = StepTable::build(dt, lut::V_MIN, lut::V_MAX, lut::DV, 6, |v| {
+                lut::hh_gate_columns(&self.rates(v), dt)
+            });
+            self.tables.insert(t);
+        }
     }
 
     #[inline]

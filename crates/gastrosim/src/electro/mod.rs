@@ -4,9 +4,12 @@
 pub mod cell;
 pub mod diffusion;
 pub mod hh1952;
+pub mod implicit;
+pub mod lut;
 pub mod model;
 pub mod nagumo;
 pub mod nonlocal;
+pub mod ring_solver;
 pub mod single_cell;
 pub mod smooth_muscle;
 pub mod tissue;
@@ -14,5 +17,5 @@ pub mod tissue;
 pub use cell::{CellError, CellModel};
 pub use model::Cell;
 pub use tissue::{
-    ElectroError, Layer, LayerKind, Pacemaker, Propagation, PropagationScheme, Tissue,
+    ElectroError, Layer, LayerKind, Pacemaker, Propagation, PropagationScheme, Splitting, Tissue,
 };

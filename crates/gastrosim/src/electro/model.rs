@@ -50,6 +50,13 @@ impl CellModel for Cell {
     fn step(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
         forward!(self, m => m.step(y, dt, i_stim))
     }
+    fn prepare_step_tables(&mut self, dts: &[f64]) {
+        forward!(self, m => m.prepare_step_tables(dts))
+    }
+    #[inline(always)]
+    fn step_adjoint(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
+        forward!(self, m => m.step_adjoint(y, dt, i_stim))
+    }
     fn i_ion(&self, y: &[f64; MAX_STATE]) -> f64 {
         forward!(self, m => m.i_ion(y))
     }

@@ -65,10 +65,14 @@ impl CellModel for Nagumo {
         *dy = [0.0; MAX_STATE];
         dy[0] = -self.i_ion(y) + i_stim;
     }
-    /// Forward Euler (first order, stable for `k dt ≲ 1`).
+    /// Explicit midpoint (second order, stable for `k dt ≲ 1`).
     #[inline]
     fn step(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
-        y[0] += dt * (-self.i_ion(y) + i_stim);
+        // Explicit midpoint (second order), so that a second-order splitting of the tissue
+        // is second order overall.
+        let f = |u: f64| self.p.k * u * (1.0 - u) * (u - self.p.a) + i_stim;
+        let u = y[0];
+        y[0] = u + dt * f(u + 0.5 * dt * f(u));
     }
     #[inline]
     fn i_ion(&self, y: &[f64; MAX_STATE]) -> f64 {

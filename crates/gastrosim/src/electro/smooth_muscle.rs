@@ -63,6 +63,7 @@ use super::cell::{
     find_rest, phi_exponential, relax_exact, rush_larsen, vtrap, CellError, CellModel, GateRates,
     MAX_CURRENTS, MAX_STATE,
 };
+use super::lut::{self, StepTable, StepTables, MAX_COLUMNS};
 use super::single_cell::StimulusTrain;
 use crate::params::{Checks, ParamErrors};
 
@@ -230,6 +231,8 @@ pub struct SmoothMuscle {
     /// 1/s, the rate and conductance factor of [`SmoothMuscleParams::time_scale`].
     inv_s: f64,
     rest: [f64; MAX_STATE],
+    /// Lookup tables of the gate and z updates, per step length (none unless prepared).
+    tables: StepTables,
 }
 
 /// Index of each state variable.
@@ -243,6 +246,45 @@ pub mod idx {
 }
 
 impl SmoothMuscle {
+    /// The φ-frozen sub-flow of a step: gates (Rush–Larsen), z (exact) and Ca²⁺ (linearly
+    /// implicit Euler with J ≥ −∂f/∂Ca, see module docs) with φ held at its current value.
+    #[inline]
+    fn phi_frozen_flow(&self, y: &mut [f64; MAX_STATE], dt: f64) {
+        let p = &self.p;
+        let phi = y[idx::PHI];
+        let z = y[idx::Z];
+        let ca = y[idx::CA];
+        let mut c = [0.0; MAX_COLUMNS];
+        if self.tables.get(dt).is_some_and(|t| t.lookup(phi, &mut c)) {
+            y[idx::M] = c[0] + c[1] * y[idx::M];
+            y[idx::H] = c[2] + c[3] * y[idx::H];
+            y[idx::N] = c[4] + c[5] * y[idx::N];
+            y[idx::Z] = c[6] + c[7] * z;
+        } else {
+            let r = self.rates(phi);
+            y[idx::M] = rush_larsen(y[idx::M], r.alpha_m, r.beta_m, dt);
+            y[idx::H] = rush_larsen(y[idx::H], r.alpha_h, r.beta_h, dt);
+            y[idx::N] = rush_larsen(y[idx::N], r.alpha_n, r.beta_n, dt);
+            y[idx::Z] = relax_exact(z, self.z_inf(phi), p.tau_z, dt);
+        }
+        let drive = p.phi_ca - phi;
+        let inv = 1.0 / (1.0 + p.zeta * ca);
+        let f = p.k_ca_in * z * drive * inv - p.k_ca_out * ca;
+        let jac = p.k_ca_out + p.k_ca_in * z * drive.max(0.0) * p.zeta * inv * inv;
+        y[idx::CA] = (ca + dt * f / (1.0 + dt * jac)).max(0.0);
+    }
+
+    /// The gates-frozen sub-flow: φ, exactly, with the current conductances.
+    #[inline]
+    fn phi_flow(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
+        let p = &self.p;
+        let (g_na, g_k) = self.conductances(y);
+        let g_cl = self.g_leak();
+        let g = g_na + g_k + g_cl;
+        let g_e = g_na * p.phi_na + g_k * p.phi_k + g_cl * p.phi_cl;
+        y[idx::PHI] = phi_exponential(y[idx::PHI], g, g_e, i_stim, p.c_m, dt);
+    }
+
     /// Validate the parameters and compute the resting state.
     pub fn new(p: SmoothMuscleParams) -> Result<Self, CellError> {
         p.validate()?;
@@ -250,6 +292,7 @@ impl SmoothMuscle {
             p,
             inv_s: 1.0 / p.time_scale,
             rest: [0.0; MAX_STATE],
+            tables: StepTables::default(),
         };
         m.rest = m.compute_rest()?;
         Ok(m)
@@ -385,30 +428,28 @@ impl CellModel for SmoothMuscle {
 
     #[inline]
     fn step(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
-        let p = &self.p;
-        let phi = y[idx::PHI];
-        let z = y[idx::Z];
-        let ca = y[idx::CA];
+        // 1. The φ-frozen sub-flow with φ = φ_n, 2. φ with the updated conductances.
+        self.phi_frozen_flow(y, dt);
+        self.phi_flow(y, dt, i_stim);
+    }
 
-        // 1. The φ-frozen sub-flow: gates, z and Ca with φ = φ_n.
-        let r = self.rates(phi);
-        y[idx::M] = rush_larsen(y[idx::M], r.alpha_m, r.beta_m, dt);
-        y[idx::H] = rush_larsen(y[idx::H], r.alpha_h, r.beta_h, dt);
-        y[idx::N] = rush_larsen(y[idx::N], r.alpha_n, r.beta_n, dt);
-        y[idx::Z] = relax_exact(z, self.z_inf(phi), p.tau_z, dt);
-        // Calcium: linearly implicit Euler with J ≥ −∂f/∂Ca (see module docs).
-        let drive = p.phi_ca - phi;
-        let inv = 1.0 / (1.0 + p.zeta * ca);
-        let f = p.k_ca_in * z * drive * inv - p.k_ca_out * ca;
-        let jac = p.k_ca_out + p.k_ca_in * z * drive.max(0.0) * p.zeta * inv * inv;
-        y[idx::CA] = (ca + dt * f / (1.0 + dt * jac)).max(0.0);
+    #[inline]
+    fn step_adjoint(&self, y: &mut [f64; MAX_STATE], dt: f64, i_stim: f64) {
+        self.phi_flow(y, dt, i_stim);
+        self.phi_frozen_flow(y, dt);
+    }
 
-        // 2. The gates-frozen sub-flow: φ, exactly, with the updated conductances.
-        let (g_na, g_k) = self.conductances(y);
-        let g_cl = self.g_leak();
-        let g = g_na + g_k + g_cl;
-        let g_e = g_na * p.phi_na + g_k * p.phi_k + g_cl * p.phi_cl;
-        y[idx::PHI] = phi_exponential(phi, g, g_e, i_stim, p.c_m, dt);
+    /// Tables over −150 … 150 mV at 0.05 mV (6000 rows of the (a, b) pairs of m, h, n, z).
+    fn prepare_step_tables(&mut self, dts: &[f64]) {
+        for &dt in dts {
+            let ez = (-dt / self.p.tau_z).exp();
+            let t = StepTable::build(dt, lut::V_MIN, lut::V_MAX, lut::DV, 8, |v| {
+                let mut c = lut::hh_gate_columns(&self.rates(v), dt);
+                (c[6], c[7]) = (self.z_inf(v) * (1.0 - ez), ez);
+                c
+            });
+            self.tables.insert(t);
+        }
     }
 
     #[inline]

@@ -24,8 +24,10 @@
 
 use super::cell::{CellModel, MAX_STATE};
 use super::diffusion::SurfaceDiffusion;
+use super::implicit::ThetaStep;
 use super::nonlocal::NonlocalOperator;
 use crate::grid::Grid;
+use crate::krylov::{KrylovError, Tolerance};
 use crate::state::{State, StateError};
 use rayon::prelude::*;
 
@@ -114,10 +116,16 @@ pub enum PropagationScheme {
     /// One first-order Runge–Kutta–Legendre super-step (s operator applications with
     /// `(s² + s)/2 ≥ n`).
     Rkl1,
+    /// The implicit θ-scheme with θ = ½ (second order, A-stable): one linear solve per step
+    /// ([`super::implicit`]), no stability limit.
+    CrankNicolson,
+    /// The implicit θ-scheme with θ = 1 (first order, L-stable).
+    BackwardEuler,
 }
 
 impl PropagationScheme {
-    /// Operator applications per step that cover `n_euler` explicit Euler sub-steps.
+    /// Operator applications per step that cover `n_euler` explicit Euler sub-steps (0 for
+    /// the implicit schemes, whose count is measured per solve).
     pub fn applications(self, n_euler: usize) -> usize {
         match self {
             Self::Euler => n_euler.max(1),
@@ -128,8 +136,40 @@ impl PropagationScheme {
                 }
                 s
             }
+            Self::CrankNicolson | Self::BackwardEuler => 0,
         }
     }
+
+    /// θ of an implicit scheme.
+    pub fn theta(self) -> Option<f64> {
+        match self {
+            Self::CrankNicolson => Some(0.5),
+            Self::BackwardEuler => Some(1.0),
+            Self::Euler | Self::Rkl1 => None,
+        }
+    }
+
+    /// The scenario's name of the scheme.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Euler => "euler",
+            Self::Rkl1 => "rkl1",
+            Self::CrankNicolson => "crank-nicolson",
+            Self::BackwardEuler => "backward-euler",
+        }
+    }
+}
+
+/// How reaction and propagation are composed within a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Splitting {
+    /// Reaction over `dt`, then propagation over `dt` (Lie–Godunov, first order).
+    #[default]
+    Godunov,
+    /// Reaction over `dt/2`, propagation over `dt`, reaction over `dt/2` (Strang, second
+    /// order when both parts are; one more reaction pass per step).
+    Strang,
 }
 
 /// Which smooth-muscle layer: the identity of a layer everywhere (fibre direction, output
@@ -200,6 +240,8 @@ pub struct Layer<M: CellModel> {
     prev: Vec<f64>,
     /// Y_{j−2} of the Runge–Kutta–Legendre stages.
     stage: Vec<f64>,
+    /// The implicit scheme's solver (implicit schemes only).
+    implicit: Option<ThetaStep>,
     grid: Grid,
 }
 
@@ -226,6 +268,7 @@ impl<M: CellModel> Layer<M> {
             current: vec![0.0; n],
             prev: vec![rest[0]; n],
             stage: vec![0.0; n],
+            implicit: None,
             grid,
             model,
         }
@@ -303,10 +346,23 @@ impl<M: CellModel> Layer<M> {
         y
     }
 
-    /// Reaction sub-step of `dt` (ms) at every node (φ at the start of the step is kept for
-    /// the activation-time interpolation).
-    pub fn reaction(&mut self, dt: f64) {
+    /// Keep φ at the start of a step for the activation-time interpolation.
+    fn begin_step(&mut self) {
         self.prev.copy_from_slice(&self.phi);
+    }
+
+    /// Reaction sub-step of `dt` (ms) at every node.
+    pub fn reaction(&mut self, dt: f64) {
+        self.reaction_with(dt, false)
+    }
+
+    /// Reaction sub-step of `dt` (ms) with [`CellModel::step_adjoint`] (the second half of a
+    /// Strang step).
+    pub fn reaction_adjoint(&mut self, dt: f64) {
+        self.reaction_with(dt, true)
+    }
+
+    fn reaction_with(&mut self, dt: f64, adjoint: bool) {
         let (n1, ns) = (self.grid.n1, self.model.n_state());
         let model = &self.model;
         let stim = &self.stim;
@@ -318,7 +374,11 @@ impl<M: CellModel> Layer<M> {
                 for v in 1..ns {
                     y[v] = oth[(v - 1) * n1 + i];
                 }
-                model.step(&mut y, dt, stim[i + n1 * j]);
+                if adjoint {
+                    model.step_adjoint(&mut y, dt, stim[i + n1 * j]);
+                } else {
+                    model.step(&mut y, dt, stim[i + n1 * j]);
+                }
                 phi[i] = y[0];
                 for v in 1..ns {
                     oth[(v - 1) * n1 + i] = y[v];
@@ -333,7 +393,11 @@ impl<M: CellModel> Layer<M> {
                     for i in 0..n1 {
                         let mut y = [0.0; MAX_STATE];
                         y[0] = phi[i];
-                        model.step(&mut y, dt, stim[i + n1 * j]);
+                        if adjoint {
+                            model.step_adjoint(&mut y, dt, stim[i + n1 * j]);
+                        } else {
+                            model.step(&mut y, dt, stim[i + n1 * j]);
+                        }
                         phi[i] = y[0];
                     }
                 });
@@ -387,9 +451,27 @@ impl<M: CellModel> Layer<M> {
         }
     }
 
+    /// Propagation over `dt` (ms) by one implicit θ-step ([`super::implicit`]); a layer
+    /// without a solver (an explicit scheme) is left unchanged.
+    pub fn propagate_implicit(&mut self, dt: f64) -> Result<(), KrylovError> {
+        let h = dt / self.model.c_m();
+        if let Some(s) = self.implicit.as_mut() {
+            s.step(&mut self.prop, &mut self.phi, h)?;
+        }
+        Ok(())
+    }
+
+    /// The implicit scheme's solver, if the layer has one.
+    pub fn implicit(&self) -> Option<&ThetaStep> {
+        self.implicit.as_ref()
+    }
+
     /// Re-assemble the propagation operator on the deformed surface `x` (cm).
     pub fn update_geometry(&mut self, x: &[crate::vec3::V3]) {
         self.prop.update_geometry(x);
+        if let Some(s) = self.implicit.as_mut() {
+            s.invalidate();
+        }
     }
 
     /// Largest stable explicit propagation sub-step (ms).
@@ -453,6 +535,18 @@ pub enum ElectroError {
         /// Reaction step (ms).
         dt: f64,
     },
+    /// The linear solve of an implicit propagation step failed.
+    #[error(
+        "the implicit propagation solve of the {layer} layer failed at t = {t:.4} ms: {source}"
+    )]
+    Solve {
+        /// The layer.
+        layer: LayerKind,
+        /// Time (ms) at the start of the step.
+        t: f64,
+        /// What the solver reported.
+        source: KrylovError,
+    },
 }
 
 /// Explicit Euler sub-steps of `dt` that keep each below `safety` × the layer's limit.
@@ -477,23 +571,67 @@ pub struct Tissue<M: CellModel> {
     /// Fraction of the explicit propagation limit used by each sub-step.
     safety: f64,
     scheme: PropagationScheme,
+    splitting: Splitting,
 }
 
 impl<M: CellModel> Tissue<M> {
+    /// Build (or not) lookup tables of every layer's cell step for the reaction steps this
+    /// tissue takes (`dt` and `dt/2`; [`super::lut`]).
+    pub fn with_lookup_tables(mut self, on: bool) -> Self {
+        if on {
+            let dts = [self.dt, 0.5 * self.dt];
+            for l in &mut self.layers {
+                l.model.prepare_step_tables(&dts);
+            }
+        }
+        self
+    }
+
+    /// Compose reaction and propagation by `splitting`.
+    pub fn with_splitting(mut self, splitting: Splitting) -> Self {
+        self.splitting = splitting;
+        self
+    }
+
+    /// How reaction and propagation are composed.
+    pub fn splitting(&self) -> Splitting {
+        self.splitting
+    }
+
     /// Re-assemble every layer's propagation operator on the deformed surface `x` (cm) and
     /// re-choose the sub-step counts for the new explicit limits.
     pub fn update_geometry(&mut self, x: &[crate::vec3::V3]) {
         for (l, layer) in self.layers.iter_mut().enumerate() {
             layer.update_geometry(x);
-            self.n_sub[l] = self
-                .scheme
-                .applications(euler_substeps(self.dt, self.safety, layer));
+            // The implicit schemes' count is measured per solve (Tissue::step).
+            if self.scheme.theta().is_none() {
+                self.n_sub[l] =
+                    self.scheme
+                        .applications(euler_substeps(self.dt, self.safety, layer));
+            }
         }
     }
 
-    /// Use `scheme` for the propagation (re-chooses the applications per step).
-    pub fn with_scheme(mut self, scheme: PropagationScheme) -> Self {
+    /// Use `scheme` for the propagation (re-chooses the applications per step; an implicit
+    /// scheme gets a solver per layer with [`Tissue::DEFAULT_TOLERANCE`]).
+    pub fn with_scheme(self, scheme: PropagationScheme) -> Self {
+        self.with_scheme_and_tolerance(scheme, Self::DEFAULT_TOLERANCE)
+    }
+
+    /// The implicit solves' default stopping rule (the scenario's `electro.implicit_tolerance`
+    /// and `electro.implicit_max_iterations` defaults): relative residual 1e-6 of the increment
+    /// system, at most 200 iterations.
+    pub const DEFAULT_TOLERANCE: Tolerance = Tolerance {
+        relative: 1e-6,
+        max_iterations: 200,
+    };
+
+    /// Use `scheme`, and `tol` for the linear solves of an implicit scheme.
+    pub fn with_scheme_and_tolerance(mut self, scheme: PropagationScheme, tol: Tolerance) -> Self {
         self.scheme = scheme;
+        for l in &mut self.layers {
+            l.implicit = scheme.theta().map(|th| ThetaStep::new(l.grid, th, tol));
+        }
         self.n_sub = self
             .layers
             .iter()
@@ -525,6 +663,7 @@ impl<M: CellModel> Tissue<M> {
             steps: 0,
             safety,
             scheme: PropagationScheme::Euler,
+            splitting: Splitting::Godunov,
         }
     }
 
@@ -548,6 +687,10 @@ impl<M: CellModel> Tissue<M> {
     /// The layers.
     pub fn layers(&self) -> &[Layer<M>] {
         &self.layers
+    }
+    /// The layers, mutable (kernel benchmarks drive their parts one by one).
+    pub fn layers_mut(&mut self) -> &mut [Layer<M>] {
+        &mut self.layers
     }
     /// The layer of `kind`, if simulated.
     pub fn layer(&self, kind: LayerKind) -> Option<&Layer<M>> {
@@ -615,11 +758,28 @@ impl<M: CellModel> Tissue<M> {
         self.set_stimuli();
         let dt = self.dt;
         let t_new = self.t + dt;
+        let strang = self.splitting == Splitting::Strang;
         for (l, layer) in self.layers.iter_mut().enumerate() {
-            layer.reaction(dt);
+            layer.begin_step();
+            layer.reaction(if strang { 0.5 * dt } else { dt });
             match self.scheme {
                 PropagationScheme::Euler => layer.propagate(dt, self.n_sub[l]),
                 PropagationScheme::Rkl1 => layer.propagate_rkl1(dt, self.n_sub[l]),
+                PropagationScheme::CrankNicolson | PropagationScheme::BackwardEuler => {
+                    layer
+                        .propagate_implicit(dt)
+                        .map_err(|source| ElectroError::Solve {
+                            layer: layer.kind,
+                            t: self.t,
+                            source,
+                        })?;
+                    if let Some(s) = layer.implicit() {
+                        self.n_sub[l] = s.mean_applications().ceil() as usize;
+                    }
+                }
+            }
+            if strang {
+                layer.reaction_adjoint(0.5 * dt);
             }
             if let Some(k) = layer.record_activation(t_new, dt, self.threshold) {
                 let (i, j) = layer.grid.ij(k);

@@ -2,7 +2,7 @@
 //! statistics of its fields. Built in one place ([`Summary::new`]) for every kind of run.
 
 use super::tables::{FieldTables, Stats};
-use crate::electro::{Cell, CellModel, PropagationScheme, Tissue};
+use crate::electro::{Cell, CellModel, PropagationScheme, Splitting, Tissue};
 use crate::geometry::ReferenceSurface;
 use crate::mechanics::Budget;
 use crate::model::{SummaryKey, SummaryScalars};
@@ -70,11 +70,16 @@ pub struct ElectroSummary {
     pub model: String,
     /// Reaction step (ms).
     pub dt_ms: f64,
-    /// Propagation scheme (`euler` or `rkl1`).
+    /// Propagation scheme (`crank-nicolson`, `backward-euler`, `euler` or `rkl1`).
     pub propagation_scheme: PropagationScheme,
-    /// Propagation operator applications per reaction step, per layer (Euler sub-steps or
-    /// RKL1 stages).
+    /// Composition of reaction and propagation (`strang` or `godunov`).
+    pub splitting: Splitting,
+    /// Propagation operator applications per reaction step, per layer: Euler sub-steps, RKL1
+    /// stages, or for the implicit schemes the mean over the run's solves (rounded up).
     pub substeps: BTreeMap<String, usize>,
+    /// Implicit schemes: the most Krylov iterations of one solve, per layer.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty", default)]
+    pub max_solver_iterations: BTreeMap<String, usize>,
     /// Explicit propagation limit per layer (ms).
     pub propagation_limit_ms: BTreeMap<String, f64>,
     /// Activation threshold (mV, or 1 for Nagumo).
@@ -306,6 +311,11 @@ pub fn electro_summary(
             .unwrap_or_default(),
         dt_ms: tissue.dt(),
         propagation_scheme: tissue.scheme(),
+        splitting: tissue.splitting(),
+        max_solver_iterations: layers
+            .iter()
+            .filter_map(|l| l.implicit().map(|s| (name(l), s.max_iterations())))
+            .collect(),
         substeps: layers
             .iter()
             .zip(tissue.applications())

@@ -121,13 +121,18 @@ impl Describe for MechanicsError {
 
 impl Describe for ElectroError {
     fn describe(&self, c: &Context) -> String {
-        let ElectroError::NonFinite { layer, t, node, .. } = self;
-        format!(
-            "non-finite phi in the {layer} layer at t = {:.6} s {}: {}",
-            to_seconds(*t),
-            c.at(*node),
-            c.electro_remedy()
-        )
+        match self {
+            ElectroError::NonFinite { layer, t, node, .. } => format!(
+                "non-finite phi in the {layer} layer at t = {:.6} s {}: {}",
+                to_seconds(*t),
+                c.at(*node),
+                c.electro_remedy()
+            ),
+            ElectroError::Solve { layer, t, source } => format!(
+                "the implicit propagation solve of the {layer} layer failed at t = {:.6} s: {source}; reduce electro.dt_ms or raise electro.implicit_max_iterations",
+                to_seconds(*t)
+            ),
+        }
     }
 }
 

@@ -169,6 +169,9 @@ fn layer_note(layer: &crate::electro::Layer<Cell>, scheme: PropagationScheme, n:
             "one RKL1 propagation super-step of {n} stages (= {} Euler sub-steps)",
             n * (n + 1) / 2
         ),
+        PropagationScheme::CrankNicolson | PropagationScheme::BackwardEuler => {
+            format!("one implicit {} step (a linear solve)", scheme.name())
+        }
     };
     format!(
         "{} layer: model {}, {how} per electrical step (explicit limit {:.3e} ms)",

@@ -273,7 +273,15 @@ impl Scenario {
         });
         Ok(
             Tissue::new(layers, pacemakers, e.dt_ms, e.propagation_safety, threshold)
-                .with_scheme(e.propagation_scheme),
+                .with_scheme_and_tolerance(
+                    e.propagation_scheme,
+                    crate::krylov::Tolerance {
+                        relative: e.implicit_tolerance,
+                        max_iterations: e.implicit_max_iterations,
+                    },
+                )
+                .with_splitting(e.splitting)
+                .with_lookup_tables(e.lookup_tables),
         )
     }
 

@@ -196,6 +196,20 @@ impl Scenario {
                 "must be in (0, 1]".into(),
             ));
         }
+        if !(e.implicit_tolerance > 0.0 && e.implicit_tolerance <= 0.1) {
+            return Err(invalid(
+                "electro.implicit_tolerance",
+                e.implicit_tolerance,
+                "must be in (0, 0.1]".into(),
+            ));
+        }
+        if !(1..=100_000).contains(&e.implicit_max_iterations) {
+            return Err(invalid(
+                "electro.implicit_max_iterations",
+                e.implicit_max_iterations,
+                "must be in 1 ..= 100000".into(),
+            ));
+        }
         if e.layers.is_empty() {
             return Err(invalid(
                 "electro.layers",

@@ -7,8 +7,27 @@ use crate::electro::{Layer, LayerKind, Tissue};
 use crate::scenario::Scenario;
 
 /// Speed of a Nagumo front (D = k = 1, a = 0.1) on a thin tube with spacing `dz` and step
-/// `dt`, measured between t = 20 and 40.
+/// `dt`, measured between t = 20 and 40 (explicit Euler sub-steps).
 pub(crate) fn nagumo_speed(dz: f64, dt: f64) -> Result<f64, String> {
+    nagumo_speed_with(dz, dt, crate::electro::PropagationScheme::Euler)
+}
+
+/// [`nagumo_speed`] with the propagation integrated by `scheme`.
+pub(crate) fn nagumo_speed_with(
+    dz: f64,
+    dt: f64,
+    scheme: crate::electro::PropagationScheme,
+) -> Result<f64, String> {
+    nagumo_speed_split(dz, dt, scheme, crate::electro::Splitting::Godunov)
+}
+
+/// [`nagumo_speed_with`] with reaction and propagation composed by `splitting`.
+pub(crate) fn nagumo_speed_split(
+    dz: f64,
+    dt: f64,
+    scheme: crate::electro::PropagationScheme,
+    splitting: crate::electro::Splitting,
+) -> Result<f64, String> {
     let len = 40.0;
     let (grid, x, op) = tube_operator(0.3, len, dz, 1.0)?;
     let n2 = grid.n2;
@@ -37,7 +56,9 @@ pub(crate) fn nagumo_speed(dz: f64, dt: f64) -> Result<f64, String> {
         }
         f64::NAN
     };
-    let mut tissue = Tissue::new(vec![layer], vec![], dt, 0.9, 0.5);
+    let mut tissue = Tissue::new(vec![layer], vec![], dt, 0.9, 0.5)
+        .with_scheme(scheme)
+        .with_splitting(splitting);
     let (t1, t2) = (20.0, 40.0);
     let mut z1 = f64::NAN;
     while tissue.time() < t2 - 1e-9 {
@@ -57,6 +78,7 @@ pub(crate) fn nagumo_speed(dz: f64, dt: f64) -> Result<f64, String> {
 /// speed is the distance over the difference of the activation times (first crossing of
 /// rest + 10 mV) of the rings at z = 8 and z = 16 cm. An error if the front does not reach
 /// z = 16 cm within 4 s.
+#[cfg(test)]
 pub(crate) fn smooth_muscle_cable_cv(
     p: crate::electro::smooth_muscle::SmoothMuscleParams,
     d_cm2_per_s: f64,
@@ -65,29 +87,81 @@ pub(crate) fn smooth_muscle_cable_cv(
     stim: crate::electro::single_cell::StimulusTrain,
     scheme: crate::electro::PropagationScheme,
 ) -> Result<f64, String> {
+    smooth_muscle_cable_cv_split(p, d_cm2_per_s, dz, dt, stim, scheme, Default::default())
+}
+
+/// [`smooth_muscle_cable_cv`] with reaction and propagation composed by `splitting`.
+pub(crate) fn smooth_muscle_cable_cv_split(
+    p: crate::electro::smooth_muscle::SmoothMuscleParams,
+    d_cm2_per_s: f64,
+    dz: f64,
+    dt: f64,
+    stim: crate::electro::single_cell::StimulusTrain,
+    scheme: crate::electro::PropagationScheme,
+    splitting: crate::electro::Splitting,
+) -> Result<f64, String> {
+    let cable = Cable {
+        length: 20.0,
+        source: 4.0,
+        z1: 8.0,
+        z2: 16.0,
+        t_max_ms: 4000.0,
+    };
+    cable_cv(&cable, p, d_cm2_per_s, dz, dt, stim, scheme, splitting)
+}
+
+/// A cable for [`cable_cv`]: radius 0.2 cm, `length` (cm), the train applied to the rings
+/// within `source` cm of the start, the speed measured between the rings at `z1` and `z2`,
+/// an error if `z2` is not reached within `t_max_ms`.
+pub(crate) struct Cable {
+    pub length: f64,
+    pub source: f64,
+    pub z1: f64,
+    pub z2: f64,
+    pub t_max_ms: f64,
+}
+
+/// Conduction velocity (cm/s) of the smooth-muscle cell on `cable`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn cable_cv(
+    cable: &Cable,
+    p: crate::electro::smooth_muscle::SmoothMuscleParams,
+    d_cm2_per_s: f64,
+    dz: f64,
+    dt: f64,
+    stim: crate::electro::single_cell::StimulusTrain,
+    scheme: crate::electro::PropagationScheme,
+    splitting: crate::electro::Splitting,
+) -> Result<f64, String> {
     use crate::electro::cell::CellModel;
     use crate::electro::smooth_muscle::SmoothMuscle;
-    let len = 20.0;
+    let len = cable.length;
     let d = d_cm2_per_s * 1e-3; // cm²/ms; with C_m the conductivity (mS) is D·C_m
     let (grid, x, op) = tube_operator(0.2, len, dz, d * p.c_m)?;
     let n2 = grid.n2;
     let model = SmoothMuscle::new(p).map_err(|e| e.to_string())?;
     let rest = model.resting_state()[0];
     let layer = Layer::new(LayerKind::Circular, grid, model, op);
-    let nodes: Vec<usize> = (0..grid.nodes()).filter(|&k| x[k][2] < 4.0).collect();
+    let nodes: Vec<usize> = (0..grid.nodes())
+        .filter(|&k| x[k][2] < cable.source)
+        .collect();
     let pm = crate::electro::Pacemaker {
         layer: 0,
         nodes,
         train: stim,
     };
-    let mut tissue = Tissue::new(vec![layer], vec![pm], dt, 0.9, rest + 10.0).with_scheme(scheme);
+    let mut tissue = Tissue::new(vec![layer], vec![pm], dt, 0.9, rest + 10.0)
+        .with_scheme(scheme)
+        .with_splitting(splitting)
+        .with_lookup_tables(true);
     let ring = |z: f64| (z / len * (n2 - 1) as f64).round() as usize;
-    let (j1, j2) = (ring(8.0), ring(16.0));
+    let (j1, j2) = (ring(cable.z1), ring(cable.z2));
     let (z1, z2) = (x[grid.idx(0, j1)][2], x[grid.idx(0, j2)][2]);
     while tissue.layers()[0].activation_times()[grid.idx(0, j2)].is_nan() {
-        if tissue.time() > 4000.0 {
+        if tissue.time() > cable.t_max_ms {
             return Err(format!(
-                "no propagation to z = 16 cm within 4 s (D = {d_cm2_per_s} cm²/s, dz = {dz} cm)"
+                "no propagation to z = {} cm within {} ms (D = {d_cm2_per_s} cm²/s, dz = {dz} cm)",
+                cable.z2, cable.t_max_ms
             ));
         }
         tissue.step().map_err(|e| e.to_string())?;
@@ -95,6 +169,28 @@ pub(crate) fn smooth_muscle_cable_cv(
     let act = tissue.layers()[0].activation_times();
     let (t1, t2) = (act[grid.idx(0, j1)], act[grid.idx(0, j2)]);
     Ok((z2 - z1) / (t2 - t1) * 1e3)
+}
+
+/// The physiological setting of the calibrated cell (time scale 1, D = 0.1 cm²/s) on a 1.5 cm
+/// cable: the calibrated impulse (30 µA/cm² for 5 ms) on the first 0.2 cm, the speed between
+/// 0.5 and 1.0 cm.
+#[cfg(test)]
+pub(crate) fn physiological_cable_cv(
+    dz: f64,
+    dt: f64,
+    scheme: crate::electro::PropagationScheme,
+    splitting: crate::electro::Splitting,
+) -> Result<f64, String> {
+    let cable = Cable {
+        length: 1.5,
+        source: 0.2,
+        z1: 0.5,
+        z2: 1.0,
+        t_max_ms: 3000.0,
+    };
+    let p = crate::electro::smooth_muscle::SmoothMuscleParams::default();
+    let stim = crate::electro::single_cell::StimulusTrain::single(30.0, 5.0, 1.0);
+    cable_cv(&cable, p, 0.1, dz, dt, stim, scheme, splitting)
 }
 
 /// The §5.2 tissue setting as the built-in `electromechanical` scenario has it: the cell
@@ -132,43 +228,56 @@ pub(crate) fn section_5_2_setting() -> Result<
 
 pub(super) fn section_5_2_cable(case: &str) -> Result<Vec<Check>, String> {
     use crate::electro::single_cell::StimulusTrain;
+    use crate::electro::PropagationScheme::{CrankNicolson, Euler};
+    use crate::electro::Splitting::{Godunov, Strang};
     let (p, d, stim) = section_5_2_setting()?;
     let s = p.time_scale;
-    use crate::electro::PropagationScheme::{Euler, Rkl1};
-    let cv = |dz: f64| smooth_muscle_cable_cv(p, d, dz, 0.4, stim, Euler);
-    let (coarse, fine) = (cv(0.5)?, cv(0.1)?);
-    // The same cable unscaled, with s·D, dt/s and the impulse s·a × d/s: time × 1/s.
+    // The scenarios' integration: Crank–Nicolson propagation, Strang splitting.
+    let cv =
+        |dz: f64, dt: f64| smooth_muscle_cable_cv_split(p, d, dz, dt, stim, CrankNicolson, Strang);
+    let (coarse, fine) = (cv(0.5, 0.4)?, cv(0.1, 0.4)?);
+    // The same cable unscaled, with s·D, dt/s and the impulse s·a × d/s: time × 1/s (exact
+    // with explicit sub-steps, whose count scales with the step).
     let unscaled = crate::electro::smooth_muscle::SmoothMuscleParams {
         time_scale: 1.0,
         ..p
     };
-    let one = smooth_muscle_cable_cv(
+    let one = smooth_muscle_cable_cv_split(
         unscaled,
         s * d,
         0.5,
         0.4 / s,
         StimulusTrain::single(s * stim.amplitude, stim.duration / s, stim.start / s),
         Euler,
+        Godunov,
     )?;
-    // The scenarios' propagation: one RKL1 super-step per 0.4 ms, against the time-converged
-    // Euler cable (dt 0.05 ms, one sub-step).
-    let rkl = smooth_muscle_cable_cv(p, d, 0.5, 0.4, stim, Rkl1)?;
-    let converged = smooth_muscle_cable_cv(p, d, 0.5, 0.05, stim, Euler)?;
+    let scaled = smooth_muscle_cable_cv_split(p, d, 0.5, 0.4, stim, Euler, Godunov)?;
+    // Second order in dt: the Richardson value of dt 0.2 and 0.1 ms against dt 0.4.
+    let (half, quarter) = (cv(0.5, 0.2)?, cv(0.5, 0.1)?);
+    let richardson = quarter + (quarter - half) / 3.0;
+    let order = ((half - coarse) / (quarter - half)).log2();
     Ok(vec![
         Check::rel(
             case,
-            "CV (dz 0.5) vs unscaled CV(s·D)/s, cm/s",
+            "CV (dz 0.5, Euler sub-steps) vs unscaled CV(s·D)/s, cm/s",
             one / s,
-            coarse,
+            scaled,
             1e-9,
         ),
         Check::rel(case, "CV at dz 0.5 vs dz 0.1 cm, cm/s", fine, coarse, 5e-2),
         Check::rel(
             case,
-            "CV (dz 0.5), RKL1 at dt 0.4 vs Euler at dt 0.05 ms",
-            converged,
-            rkl,
-            7e-2,
+            "CV (dz 0.5) at dt 0.4 ms vs its dt → 0 (Richardson, dt 0.2/0.1), cm/s",
+            richardson,
+            coarse,
+            3e-3,
+        ),
+        Check::within(
+            case,
+            "observed order in dt (dt 0.4/0.2/0.1 ms; formal 2)",
+            1.7,
+            2.5,
+            order,
         ),
         Check::rel(
             case,
@@ -181,22 +290,63 @@ pub(super) fn section_5_2_cable(case: &str) -> Result<Vec<Check>, String> {
 }
 
 pub(super) fn nagumo_front(case: &str) -> Result<Vec<Check>, String> {
+    use crate::electro::PropagationScheme::CrankNicolson;
+    use crate::electro::Splitting::Strang;
     let exact = 2f64.sqrt() * (0.5 - 0.1);
-    Ok(vec![Check::rel(
-        case,
-        "front speed (dz = 0.2, dt = 0.01)",
-        exact,
-        nagumo_speed(0.2, 0.01)?,
-        1e-2,
-    )])
+    // Crank–Nicolson with Strang splitting: second order in dt (at dz 0.2) and in dz (at a
+    // dt whose error is far below the spatial one), both from three levels (the measured
+    // speed's dz → 0 limit is 3e-4 below the exact one: the front is measured at finite time).
+    let c = |dz: f64, dt: f64| nagumo_speed_split(dz, dt, CrankNicolson, Strang);
+    let (t1, t2, t3) = (c(0.2, 0.2)?, c(0.2, 0.1)?, c(0.2, 0.05)?);
+    let order_t = ((t2 - t1) / (t3 - t2)).log2();
+    let (x1, x2, x3) = (c(0.4, 0.025)?, c(0.2, 0.025)?, c(0.1, 0.025)?);
+    let order_x = ((x2 - x1) / (x3 - x2)).log2();
+    Ok(vec![
+        Check::rel(
+            case,
+            "front speed (dz = 0.2, dt = 0.01, explicit sub-steps)",
+            exact,
+            nagumo_speed(0.2, 0.01)?,
+            1e-2,
+        ),
+        Check::rel(
+            case,
+            "front speed (dz = 0.1, dt = 0.025, Crank–Nicolson + Strang)",
+            exact,
+            x3,
+            1e-3,
+        ),
+        Check::within(
+            case,
+            "observed order in dt (dz 0.2, dt 0.2/0.1/0.05; formal 2)",
+            1.7,
+            2.6,
+            order_t,
+        ),
+        Check::within(
+            case,
+            "observed order in dz (dt 0.025, dz 0.4/0.2/0.1; formal 2)",
+            1.7,
+            2.6,
+            order_x,
+        ),
+    ])
 }
 
 /// Conduction velocity (m/s) of the built-in `cable-hh1952` tube between its probes at 2 and
 /// 4 cm, with spacing `dz` (cm) and step `dt` (ms).
 pub(crate) fn hh1952_cv(dz: f64, dt: f64) -> Result<f64, String> {
-    let along = format!("grid.along={}", (6.0 / dz).round() as usize + 1);
-    let dt = format!("electro.dt_ms={dt}");
-    let scn = Scenario::builtin("cable-hh1952", &[along, dt]).map_err(|e| e.to_string())?;
+    hh1952_cv_with(dz, dt, &[])
+}
+
+/// [`hh1952_cv`] with more `key=value` overrides of the scenario.
+pub(crate) fn hh1952_cv_with(dz: f64, dt: f64, extra: &[&str]) -> Result<f64, String> {
+    let mut set = vec![
+        format!("grid.along={}", (6.0 / dz).round() as usize + 1),
+        format!("electro.dt_ms={dt}"),
+    ];
+    set.extend(extra.iter().map(|s| s.to_string()));
+    let scn = Scenario::builtin("cable-hh1952", &set).map_err(|e| e.to_string())?;
     let scn = scn.resolved().map_err(|e| e.to_string())?;
     let surf = scn.reference_surface().map_err(|e| e.to_string())?;
     let mut tissue = scn.tissue(&surf, &surf.x).map_err(|e| e.to_string())?;
@@ -222,14 +372,38 @@ pub(crate) fn hh1952_cv(dz: f64, dt: f64) -> Result<f64, String> {
     Ok(2.0 / (act("z4cm")? - act("z2cm")?) * 10.0)
 }
 
+/// The converged conduction velocity of the HH-1952 cable model (m/s): NEURON 9.0.2,
+/// Crank–Nicolson (`secondorder = 2`), 600 segments, dt → 0, on the matched cable (a = 238
+/// µm, Ri = 35.4 Ω·cm, 18.5 °C); gastrosim's own Richardson value agrees to 0.02 %
+/// (`docs/verification.md`).
+pub(crate) const HH1952_CONVERGED_CV: f64 = 18.734;
+
 pub(super) fn hh1952_cable(case: &str) -> Result<Vec<Check>, String> {
-    Ok(vec![Check::rel(
-        case,
-        "conduction velocity, m/s (dz = 0.02 cm, dt = 0.01 ms)",
-        18.8,
-        hh1952_cv(0.02, 0.01)?,
-        2e-2,
-    )])
+    let exact_rates = hh1952_cv_with(0.02, 0.005, &["electro.lookup_tables=false"])?;
+    let cv = hh1952_cv(0.02, 0.005)?;
+    Ok(vec![
+        Check::rel(
+            case,
+            "CV, m/s (the scenario: dz 0.02 cm, dt 0.005 ms) vs the converged 18.734",
+            HH1952_CONVERGED_CV,
+            cv,
+            1e-3,
+        ),
+        Check::rel(
+            case,
+            "CV with rate lookup tables vs exact rates, m/s",
+            exact_rates,
+            cv,
+            1e-4,
+        ),
+        Check::rel(
+            case,
+            "CV vs the published 18.8 m/s (Hodgkin & Huxley 1952)",
+            18.8,
+            cv,
+            1e-2,
+        ),
+    ])
 }
 
 pub(super) fn nonlocal_fft(case: &str) -> Result<Vec<Check>, String> {

@@ -87,6 +87,18 @@ impl Check {
     pub(crate) fn rel(case: &str, quantity: &str, expected: f64, obtained: f64, tol: f64) -> Self {
         Self::new(case, quantity, expected, obtained, tol, true)
     }
+    /// `lo ≤ obtained ≤ hi` (e.g. an observed order): expected is the midpoint, the tolerance
+    /// the half-width.
+    pub(crate) fn within(case: &str, quantity: &str, lo: f64, hi: f64, obtained: f64) -> Self {
+        Self::new(
+            case,
+            quantity,
+            0.5 * (lo + hi),
+            obtained,
+            0.5 * (hi - lo),
+            false,
+        )
+    }
 }
 
 /// A verification case.
@@ -123,17 +135,17 @@ pub const CASES: &[Case] = &[
     },
     Case {
         name: "electro/nagumo-front",
-        what: "Nagumo front on a cylinder: exact speed √(2Dk)(1/2 − a)",
+        what: "Nagumo front on a cylinder: exact speed √(2Dk)(1/2 − a); Crank–Nicolson + Strang second order in dt and dz",
         run: electro::nagumo_front,
     },
     Case {
         name: "electro/hh1952-cable",
-        what: "Hodgkin–Huxley 1952 axon as a tube: published conduction velocity 18.8 m/s",
+        what: "Hodgkin–Huxley 1952 axon as a tube: the converged model CV 18.734 m/s (NEURON) within 0.1 %",
         run: electro::hh1952_cable,
     },
     Case {
         name: "electro/section-5.2-cable",
-        what: "the §5.2 tissue setting (time_scale 8, D = 120 cm²/s): exact time rescaling, resolved at 5 mm and 0.4 ms",
+        what: "the §5.2 tissue setting (time_scale 8, D = 120 cm²/s): exact time rescaling, resolved at 5 mm and 0.4 ms (second order in dt)",
         run: electro::section_5_2_cable,
     },
     Case {

@@ -5,7 +5,7 @@ use crate::electro::diffusion::{Conductivity, FibreDirection};
 use crate::electro::hh1952::Hh1952Params;
 use crate::electro::nagumo::NagumoParams;
 use crate::electro::smooth_muscle::SmoothMuscleParams;
-use crate::electro::{LayerKind, PropagationScheme};
+use crate::electro::{LayerKind, PropagationScheme, Splitting};
 use serde::{Deserialize, Serialize};
 
 /// Cell model names.
@@ -78,8 +78,22 @@ pub struct ElectroSpec {
     pub dt_ms: f64,
     /// Fraction of the explicit propagation limit used by each sub-step, in (0, 1].
     pub propagation_safety: f64,
-    /// Integration of the propagation: `euler` sub-steps or one `rkl1` super-step.
+    /// Integration of the propagation: `euler` sub-steps, one `rkl1` super-step, or one
+    /// implicit `crank-nicolson` or `backward-euler` step (a linear solve).
     pub propagation_scheme: PropagationScheme,
+    /// Composition of reaction and propagation in a step: `godunov` (reaction, then
+    /// propagation) or `strang` (half reaction, propagation, half reaction in reverse order:
+    /// second order with `crank-nicolson`).
+    pub splitting: Splitting,
+    /// Lookup tables of the cell step's potential-dependent coefficients (gate updates) at
+    /// the reaction step, as openCARP does; `false` evaluates the rates exactly at every node
+    /// and step.
+    pub lookup_tables: bool,
+    /// Implicit schemes: relative residual at which each linear solve stops, in (0, 0.1].
+    pub implicit_tolerance: f64,
+    /// Implicit schemes: iteration limit of each linear solve (a solve that reaches it stops
+    /// the run with an error).
+    pub implicit_max_iterations: usize,
     /// Electromechanical runs: re-assemble the propagation operators on the deformed surface
     /// after every mechanics step (the paper's `g/λ` feedback).
     pub stretch_feedback: bool,
@@ -112,7 +126,11 @@ impl Default for ElectroSpec {
             layers: vec![LayerKind::Circular, LayerKind::Longitudinal],
             dt_ms: 0.05,
             propagation_safety: 0.8,
-            propagation_scheme: PropagationScheme::Euler,
+            propagation_scheme: PropagationScheme::CrankNicolson,
+            splitting: Splitting::Strang,
+            lookup_tables: true,
+            implicit_tolerance: 1e-6,
+            implicit_max_iterations: 200,
             stretch_feedback: true,
             feedback_interval_ms: 1.0,
             activation_threshold_mv: None,

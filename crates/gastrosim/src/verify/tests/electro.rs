@@ -9,24 +9,27 @@ use crate::verify::electro::{hh1952_cv, section_5_2_setting, smooth_muscle_cable
 use crate::verify::fixtures::{relative_max_difference, tube_operator};
 
 fn nagumo_speed(dz: f64, dt: f64) -> f64 {
+    // Explicit Euler sub-steps.
     crate::verify::electro::nagumo_speed(dz, dt).unwrap()
 }
 
+/// The explicit Euler sub-steps converge to the same front speed as Crank–Nicolson + Strang
+/// (whose orders the quick case `electro/nagumo-front` asserts): the gap between the two at
+/// dz = 0.1, 0.05 (Euler at dt ∝ dz², its sub-step ∝ dz²) shrinks at least 3× per halving.
 #[test]
-fn nagumo_front_speed_converges_to_the_exact_value() {
-    let exact = (2.0f64).sqrt() * (0.5 - 0.1);
-    let mut errs = vec![];
-    for (dz, dt) in [(0.4, 0.04), (0.2, 0.01), (0.1, 0.0025)] {
-        let c = nagumo_speed(dz, dt);
-        let e = (c - exact).abs() / exact;
-        println!("dz = {dz}, dt = {dt}: c = {c:.6} (exact {exact:.6}), relative error {e:.3e}");
-        errs.push(e);
-    }
-    assert!(
-        errs.windows(2).all(|w| w[1] < w[0]),
-        "error must shrink: {errs:?}"
-    );
-    assert!(errs[2] < 0.01, "finest error {}", errs[2]);
+fn explicit_and_implicit_nagumo_fronts_converge_to_each_other() {
+    use crate::electro::PropagationScheme::CrankNicolson;
+    use crate::electro::Splitting::Strang;
+    let gap = |dz: f64| {
+        let e = nagumo_speed(dz, 0.25 * dz * dz);
+        let i =
+            crate::verify::electro::nagumo_speed_split(dz, 0.025, CrankNicolson, Strang).unwrap();
+        println!("dz = {dz}: explicit {e:.7}, implicit {i:.7}");
+        (e - i).abs()
+    };
+    let (g1, g2) = (gap(0.2), gap(0.1));
+    println!("gaps {g1:.3e}, {g2:.3e}");
+    assert!(g2 < g1 / 3.0, "gaps {g1:e} {g2:e}");
 }
 
 /// Conduction velocity (m/s) of the HH-1952 tube between the probes at 2 and 4 cm.
@@ -36,48 +39,45 @@ fn hh_cv(dz: f64, dt: f64) -> f64 {
 
 #[test]
 fn hh1952_cable_conducts_near_the_published_velocity() {
-    // Quick check at the scenario's own resolution (dz = 0.02 cm, dt = 0.01 ms); the
-    // refinement table is the release-mode test below.
-    let cv = hh_cv(0.02, 0.01);
-    println!("CV = {cv:.4} m/s (published 18.8)");
-    assert!((cv - 18.8).abs() / 18.8 < 0.06, "CV {cv}");
+    // Quick check at a coarse resolution (dz = 0.04 cm, dt = 0.01 ms, Crank–Nicolson +
+    // Strang as the scenario); the refinement table is the release-mode test below.
+    let cv = hh_cv(0.04, 0.01);
+    println!("CV = {cv:.4} m/s (converged 18.734, published 18.8)");
+    assert!((cv - 18.734).abs() / 18.734 < 0.01, "CV {cv}");
 }
 
-/// The table of CV against dz and dt (run by CI with `cargo test --release -- --ignored`).
+/// The table of CV against dz and dt with the scenario's scheme (run by CI with `cargo test
+/// --release -- --ignored`): second order in both, and the Richardson value within 0.05 % of
+/// NEURON's converged 18.734 m/s.
 #[test]
 #[ignore = "slow: release-mode verification"]
-fn hh1952_cable_velocity_converges_within_one_percent() {
-    let mut rows = vec![];
-    for (dz, dt) in [
-        (0.04, 0.005),
-        (0.02, 0.005),
-        (0.01, 0.005),
-        (0.02, 0.01),
-        (0.02, 0.0025),
-        (0.02, 0.00125),
-    ] {
-        let cv = hh_cv(dz, dt);
+fn hh1952_cable_velocity_converges_at_second_order_to_neurons_value() {
+    let cv = |dz: f64, dt: f64| {
+        let v = hh_cv(dz, dt);
         println!(
-            "dz = {dz} cm, dt = {dt} ms: CV = {cv:.4} m/s, error {:+.3} %",
-            100.0 * (cv / 18.8 - 1.0)
+            "dz = {dz} cm, dt = {dt} ms: CV = {v:.5} m/s ({:+.4} % from 18.734)",
+            100.0 * (v / 18.734 - 1.0)
         );
-        rows.push((dz, dt, cv));
-    }
-    // Spatially converged at dz = 0.02 (dz halved changes CV by < 0.1 %).
-    assert!((rows[1].2 - rows[2].2).abs() / rows[2].2 < 1e-3, "{rows:?}");
-    // First order in dt: successive differences halve.
-    let (a, b, c) = (rows[3].2, rows[1].2, rows[4].2);
-    let ratio = (b - a) / (c - b);
-    println!("dt-convergence ratio {ratio:.3} (2 = first order)");
-    assert!(ratio > 1.6 && ratio < 2.5, "ratio {ratio}");
-    let finest = rows[5].2;
-    assert!((finest - 18.8).abs() / 18.8 < 0.01, "finest CV {finest}");
-    let richardson = 2.0 * finest - rows[4].2;
+        v
+    };
+    // In dt at dz = 0.01 cm.
+    let (t1, t2, t3) = (cv(0.01, 0.02), cv(0.01, 0.01), cv(0.01, 0.005));
+    let order_t = ((t2 - t1) / (t3 - t2)).log2();
+    // In dz at dt = 0.0025 ms.
+    let (x1, x2, x3) = (cv(0.04, 0.0025), cv(0.02, 0.0025), cv(0.01, 0.0025));
+    let order_x = ((x2 - x1) / (x3 - x2)).log2();
+    println!("observed orders: dt {order_t:.3}, dz {order_x:.3}");
+    assert!((1.8..2.3).contains(&order_t), "order in dt {order_t}");
+    assert!((1.7..2.4).contains(&order_x), "order in dz {order_x}");
+    // Extrapolate both: CV(0.01, 0.0025) + its dt and dz corrections.
+    let dt_corr = (t3 - t2) / 3.0 * (0.0025f64 / 0.005).powi(2);
+    let dz_corr = (x3 - x2) / 3.0;
+    let extrapolated = x3 + dt_corr + dz_corr;
     println!(
-        "Richardson extrapolation in dt: {richardson:.4} m/s ({:+.3} %)",
-        100.0 * (richardson / 18.8 - 1.0)
+        "extrapolated CV {extrapolated:.4} m/s ({:+.4} % from NEURON's 18.734)",
+        100.0 * (extrapolated / 18.734 - 1.0)
     );
-    assert!((richardson - 18.8).abs() / 18.8 < 0.01);
+    assert!((extrapolated - 18.734).abs() / 18.734 < 5e-4);
 }
 
 fn bidomain_layer(grid: Grid, x: &[[f64; 3]], si: [f64; 2], so: [f64; 2]) -> Propagation {
@@ -301,12 +301,26 @@ fn section_5_2_spacing_report() {
             }
         }
     }
-    // Time refinement of the §5.2 setting at dz = 0.2 cm, both propagation schemes.
+    // Time refinement of the §5.2 setting at dz = 0.2 and 0.5 cm, every propagation scheme.
+    use crate::electro::Splitting;
     let (p, d, stim) = section_5_2_setting().unwrap();
-    for dt in [0.8, 0.4, 0.2, 0.1, 0.05] {
-        for scheme in [PropagationScheme::Euler, PropagationScheme::Rkl1] {
-            let cv = smooth_muscle_cable_cv(p, d, 0.2, dt, stim, scheme);
-            println!("§5.2 setting, dz = 0.2 cm, dt = {dt} ms, {scheme:?}: CV = {cv:?} cm/s");
+    for dz in [0.2, 0.5] {
+        for dt in [0.8, 0.4, 0.2, 0.1, 0.05, 0.0125] {
+            for (scheme, sp) in [
+                (PropagationScheme::Euler, Splitting::Godunov),
+                (PropagationScheme::Rkl1, Splitting::Godunov),
+                (PropagationScheme::CrankNicolson, Splitting::Strang),
+            ] {
+                if dt < 0.05 && scheme != PropagationScheme::CrankNicolson {
+                    continue;
+                }
+                let cv = crate::verify::electro::smooth_muscle_cable_cv_split(
+                    p, d, dz, dt, stim, scheme, sp,
+                );
+                println!(
+                    "§5.2 setting, dz = {dz} cm, dt = {dt} ms, {scheme:?} + {sp:?}: CV = {cv:?} cm/s"
+                );
+            }
         }
     }
 }
@@ -387,4 +401,233 @@ fn rkl1_super_step_is_first_order_stable_and_conservative_on_pure_diffusion() {
         let order = (w[0] / w[1]).log2();
         assert!((0.7..1.5).contains(&order), "order {order}: {errs:?}");
     }
+}
+
+/// Pure diffusion (Nagumo with k = 0) on a cylinder, integrated by the implicit θ-scheme,
+/// against a reference of explicit Euler sub-steps at 1/1000 of the explicit limit:
+/// Crank–Nicolson converges at second order in dt and backward Euler at first order, both
+/// stay stable at 40 and 1000 explicit limits per step (backward Euler within the initial
+/// range: the maximum principle), and both conserve Σ A φ to the solver's tolerance.
+#[test]
+fn implicit_theta_step_orders_stability_and_conservation_on_pure_diffusion() {
+    use crate::electro::{LayerKind, PropagationScheme};
+    use crate::krylov::Tolerance;
+    let tube = || tube_operator(0.3, 4.0, 0.1, 1.0).unwrap();
+    let (grid, x, _) = tube();
+    let phi0: Vec<f64> = x
+        .iter()
+        .map(|&[xx, _, z]| (-(z - 1.5) * (z - 1.5) / 0.3).exp() + 0.2 * xx)
+        .collect();
+    let tol = Tolerance {
+        relative: 1e-13,
+        max_iterations: 100,
+    };
+    let (limit, run) = diffusion_runner(grid, LayerKind::Circular, || tube().2, &phi0, tol);
+    let t_end = 40.0 * limit;
+    let reference = run(t_end / 4.0, 4, PropagationScheme::Euler, 1e-3);
+    let area = SurfaceDiffusion::new(
+        grid,
+        &x,
+        Conductivity {
+            fibre: FibreDirection::Along,
+            along: 1.0,
+            across: 1.0,
+        },
+    )
+    .areas()
+    .to_vec();
+    let charge = |p: &[f64]| p.iter().zip(&area).map(|(a, b)| a * b).sum::<f64>();
+    let q0 = charge(&phi0);
+    let (lo, hi) = phi0
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    for (scheme, formal) in [
+        (PropagationScheme::CrankNicolson, 2.0),
+        (PropagationScheme::BackwardEuler, 1.0),
+    ] {
+        let mut errs = vec![];
+        for m in [4usize, 8, 16] {
+            let phi = run(t_end / m as f64, m, scheme, 0.9);
+            let e = phi
+                .iter()
+                .zip(&reference)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let dq = (charge(&phi) - q0).abs() / q0.abs();
+            println!(
+                "{scheme:?}, {m} steps over 40 explicit limits: max error {e:.3e}, charge {dq:.1e}"
+            );
+            assert!(dq < 1e-11, "{scheme:?}: charge not conserved: {dq:e}");
+            errs.push(e);
+        }
+        for w in errs.windows(2) {
+            let order = (w[0] / w[1]).log2();
+            assert!(
+                (formal - 0.3..formal + 0.3).contains(&order),
+                "{scheme:?}: order {order} (formal {formal}): {errs:?}"
+            );
+        }
+        // One step of 1000 explicit limits.
+        let phi = run(1000.0 * limit, 1, scheme, 0.9);
+        assert!(
+            phi.iter().all(|p| p.is_finite() && p.abs() < 2.0),
+            "{scheme:?} unstable"
+        );
+        if scheme == PropagationScheme::BackwardEuler {
+            assert!(
+                phi.iter().all(|&p| p >= lo - 1e-9 && p <= hi + 1e-9),
+                "backward Euler left the initial range"
+            );
+        }
+    }
+}
+
+/// The implicit step of the reduced bidomain (nonlocal term included, BiCGSTAB) on a
+/// cylinder with unequal anisotropy ratios: Crank–Nicolson converges at second order in dt
+/// against explicit Euler sub-steps at 1/1000 of the explicit limit.
+#[test]
+fn implicit_bidomain_step_converges_at_second_order() {
+    use crate::electro::{LayerKind, PropagationScheme};
+    use crate::krylov::Tolerance;
+    let grid = Grid::new(16, 41);
+    let surf = Cylinder::new(1.0, 4.0).surface(grid).unwrap();
+    let (si, so) = ([2e-5, 2e-4], [5e-5, 2e-4]);
+    let phi0: Vec<f64> = surf
+        .x
+        .iter()
+        .map(|&[xx, _, z]| {
+            (-(z - 1.5) * (z - 1.5) / 0.3).exp() + 0.3 * xx * (-(z - 2.0) * (z - 2.0)).exp()
+        })
+        .collect();
+    let tol = Tolerance {
+        relative: 1e-12,
+        max_iterations: 200,
+    };
+    let (limit, run) = diffusion_runner(
+        grid,
+        LayerKind::Longitudinal,
+        || bidomain_layer(grid, &surf.x, si, so),
+        &phi0,
+        tol,
+    );
+    let t_end = 40.0 * limit;
+    let reference = run(t_end / 4.0, 4, PropagationScheme::Euler, 1e-3);
+    let mut errs = vec![];
+    for m in [4usize, 8, 16] {
+        let phi = run(t_end / m as f64, m, PropagationScheme::CrankNicolson, 0.9);
+        errs.push(relative_max_difference(&phi, &reference, &reference));
+    }
+    let orders: Vec<f64> = errs.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    println!("bidomain Crank–Nicolson errors {errs:?}, orders {orders:.3?}");
+    assert!(orders.iter().all(|o| (1.7..2.3).contains(o)), "{errs:?}");
+}
+
+/// On the default stomach (64² reference surface, the §5.2 conductivities, one 0.4 ms step of
+/// a wave-like φ) the ring-averaged preconditioner keeps the solves short: conjugate gradients
+/// for the circular layer and BiCGSTAB for the longitudinal one converge to 1e-8 within 25
+/// iterations.
+#[test]
+fn implicit_solves_on_the_stomach_converge_in_few_iterations() {
+    let scn = crate::scenario::Scenario::builtin(
+        "waves",
+        &[
+            "grid.around=64".into(),
+            "grid.along=64".into(),
+            "electro.implicit_tolerance=1e-8".into(),
+        ],
+    )
+    .unwrap()
+    .resolved()
+    .unwrap();
+    let surf = scn.reference_surface().unwrap();
+    let mut tissue = scn.tissue(&surf, &surf.x).unwrap();
+    let phi: Vec<f64> = surf
+        .x
+        .iter()
+        .map(|p| -60.0 + 50.0 / (1.0 + ((p[2] - 8.0) * 2.0).exp()) + 3.0 * (p[0] * 1.3).sin())
+        .collect();
+    for layer in tissue.layers_mut() {
+        layer.set_phi(&phi);
+        layer.propagate_implicit(0.4).unwrap();
+        let s = layer.implicit().unwrap();
+        println!("{} layer: {} iterations", layer.kind(), s.max_iterations());
+        assert!(
+            s.max_iterations() <= 25,
+            "{} iterations",
+            s.max_iterations()
+        );
+        assert!(layer.phi().iter().all(|v| v.is_finite()));
+    }
+}
+
+/// Prints the CV of the calibrated cell at the physiological setting (time scale 1, D = 0.1
+/// cm²/s) against the spacing and the step, for docs/verification.md and the physiological
+/// patch scenario (`cargo test --release -p gastrosim --lib -- --ignored --nocapture
+/// physiological_spacing_report`).
+#[test]
+#[ignore]
+fn physiological_spacing_report() {
+    use crate::electro::PropagationScheme::CrankNicolson;
+    use crate::electro::Splitting::Strang;
+    use crate::verify::electro::physiological_cable_cv;
+    for (dz, dt) in [
+        (0.02, 0.1),
+        (0.01, 0.1),
+        (0.0075, 0.1),
+        (0.005, 0.1),
+        (0.0025, 0.1),
+        (0.00125, 0.1),
+        (0.005, 0.4),
+        (0.005, 0.2),
+        (0.005, 0.05),
+    ] {
+        let t = std::time::Instant::now();
+        let cv = physiological_cable_cv(dz, dt, CrankNicolson, Strang);
+        println!(
+            "physiological cable, dz = {dz} cm, dt = {dt} ms: CV = {cv:?} cm/s ({:.1} s)",
+            t.elapsed().as_secs_f64()
+        );
+    }
+}
+
+/// Pure diffusion (Nagumo with k = 0) of `phi0` under the operator `prop()`: the explicit
+/// limit of the layer, and a runner of `steps` steps of `dt` with `scheme` (explicit schemes
+/// at `safety` × the limit, implicit ones solved to `tol`) returning the final φ.
+fn diffusion_runner<'a>(
+    grid: Grid,
+    kind: crate::electro::LayerKind,
+    prop: impl Fn() -> Propagation + 'a,
+    phi0: &'a [f64],
+    tol: crate::krylov::Tolerance,
+) -> (
+    f64,
+    impl Fn(f64, usize, crate::electro::PropagationScheme, f64) -> Vec<f64> + 'a,
+) {
+    use crate::electro::nagumo::{Nagumo, NagumoParams};
+    use crate::electro::{Layer, Tissue};
+    let layer = move || {
+        let mut l = Layer::new(
+            kind,
+            grid,
+            Nagumo {
+                p: NagumoParams { k: 0.0, a: 0.1 },
+            },
+            prop(),
+        );
+        l.set_phi(phi0);
+        l
+    };
+    let limit = layer().propagation_dt_limit();
+    let run =
+        move |dt: f64, steps: usize, scheme: crate::electro::PropagationScheme, safety: f64| {
+            let mut t = Tissue::new(vec![layer()], vec![], dt, safety, 0.5)
+                .with_scheme_and_tolerance(scheme, tol);
+            for _ in 0..steps {
+                t.step().unwrap();
+            }
+            t.layers()[0].phi().to_vec()
+        };
+    (limit, run)
 }

@@ -1,0 +1,156 @@
+//! The implicit propagation step: the θ-scheme for `C_m ∂φ/∂t = I_m(φ)` over one reaction
+//! step, for both layers (the local surface diffusion and the reduced bidomain with its
+//! nonlocal term).
+//!
+//! With `h = dt/C_m` and the increment `δ = φⁿ⁺¹ − φⁿ`, the scheme
+//! `φⁿ⁺¹ = φⁿ + h [θ I_m(φⁿ⁺¹) + (1−θ) I_m(φⁿ)]` reads
+//!
+//! `M (δ − θ h B δ) = h M B φⁿ`,
+//!
+//! where `B` is the layer's operator (`I_m = B φ`) and `M` the nodal areas. θ = ½ is
+//! Crank–Nicolson (second order, A-stable), θ = 1 backward Euler (first order, L-stable). For
+//! the local operator `B = L = −M⁻¹K` with `K` symmetric, so `M − θ h M L = M + θ h K` is
+//! symmetric positive definite and the solve is preconditioned conjugate gradients. For the
+//! bidomain `B = (c + N) L_0` is not symmetric in any inner product the grid offers (the
+//! frozen-coefficient multiplier and the variable-metric `L_0` do not commute), so the solve
+//! is BiCGSTAB preconditioned on the right. In both, the preconditioner is the
+//! [`RingSolver`] of the ring average of `M + θ h c K` (`c = 1` for the local layer, the
+//! bidomain's local coefficient otherwise): exact on a uniform surface of revolution with the
+//! local operator, and in the tests a few iterations on the stomach.
+//!
+//! Solving for the increment makes the relative tolerance act on the change of the step, so a
+//! resting tissue costs no iteration and the stopping rule is independent of the resting
+//! potential. The solve stops at `‖r‖₂ ≤ tol ‖b‖₂` of the `M`-scaled system; a solve that does
+//! not converge within the iteration limit is an error, never a silent result.
+
+use super::ring_solver::RingSolver;
+use super::tissue::Propagation;
+use crate::grid::Grid;
+use crate::krylov::{self, KrylovError, Solved, Tolerance, Workspace};
+
+/// The θ-scheme's solver state of one layer.
+#[derive(Debug)]
+pub struct ThetaStep {
+    theta: f64,
+    tol: Tolerance,
+    ring: RingSolver,
+    ws: Workspace,
+    /// Nodal areas of the operator the ring solver was factorised for.
+    mass: Vec<f64>,
+    rhs: Vec<f64>,
+    delta: Vec<f64>,
+    /// `θ h c` of the current factorisation (None: re-factorise before the next solve).
+    factored: Option<f64>,
+    /// Solves and operator applications so far.
+    solves: u64,
+    applications: u64,
+    max_iterations_seen: usize,
+}
+
+impl ThetaStep {
+    /// Solver state for a layer on `grid` with weight `theta` ∈ [½, 1] and stopping rule `tol`.
+    pub fn new(grid: Grid, theta: f64, tol: Tolerance) -> Self {
+        let n = grid.nodes();
+        Self {
+            theta,
+            tol,
+            ring: RingSolver::new(grid),
+            ws: Workspace::new(n),
+            mass: vec![0.0; n],
+            rhs: vec![0.0; n],
+            delta: vec![0.0; n],
+            factored: None,
+            solves: 0,
+            applications: 0,
+            max_iterations_seen: 0,
+        }
+    }
+
+    /// The operator changed (re-assembled on a deformed surface): re-factorise before the next
+    /// solve.
+    pub fn invalidate(&mut self) {
+        self.factored = None;
+    }
+
+    /// θ.
+    pub fn theta(&self) -> f64 {
+        self.theta
+    }
+
+    /// Mean operator applications per solve so far (0 before the first).
+    pub fn mean_applications(&self) -> f64 {
+        if self.solves == 0 {
+            0.0
+        } else {
+            self.applications as f64 / self.solves as f64
+        }
+    }
+
+    /// Most Krylov iterations of one solve so far.
+    pub fn max_iterations(&self) -> usize {
+        self.max_iterations_seen
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.ring.bytes() + self.ws.bytes() + 8 * 3 * self.mass.len()
+    }
+
+    /// Advance `phi` by one θ-step of `h = dt/C_m` (ms per µF/cm²) under `prop`.
+    pub fn step(
+        &mut self,
+        prop: &mut Propagation,
+        phi: &mut [f64],
+        h: f64,
+    ) -> Result<Solved, KrylovError> {
+        let (op, c, symmetric) = match prop {
+            Propagation::Local(op) => (&*op, 1.0, true),
+            Propagation::Bidomain { l0, nonlocal, .. } => {
+                (&*l0, nonlocal.local_coefficient(), false)
+            }
+        };
+        let th = self.theta * h;
+        if self.factored != Some(th * c) {
+            self.mass.copy_from_slice(op.areas());
+            let (st, m) = (op.stencil(), &self.mass);
+            self.ring.factor(|k| {
+                let mut r = st[k].map(|s| -th * c * m[k] * s);
+                r[4] += m[k];
+                r
+            });
+            self.factored = Some(th * c);
+        }
+        let Self {
+            ring,
+            ws,
+            rhs,
+            delta,
+            tol,
+            mass,
+            ..
+        } = self;
+        let m: &[f64] = mass;
+        // b = h M B φⁿ.
+        prop.apply(phi, delta);
+        rhs.iter_mut()
+            .zip(delta.iter().zip(m))
+            .for_each(|(b, (i, m))| *b = h * m * i);
+        let apply = |x: &[f64], y: &mut [f64]| {
+            prop.apply(x, y);
+            y.iter_mut()
+                .zip(x.iter().zip(m))
+                .for_each(|(y, (x, m))| *y = m * (x - th * *y));
+        };
+        let pre = |r: &[f64], z: &mut [f64]| ring.solve(r, z);
+        let s = if symmetric {
+            krylov::pcg(apply, pre, rhs, delta, *tol, ws)?
+        } else {
+            krylov::bicgstab(apply, pre, rhs, delta, *tol, ws)?
+        };
+        phi.iter_mut().zip(delta.iter()).for_each(|(p, d)| *p += d);
+        self.solves += 1;
+        self.applications += s.applications as u64 + 1;
+        self.max_iterations_seen = self.max_iterations_seen.max(s.iterations);
+        Ok(s)
+    }
+}
