@@ -342,7 +342,7 @@ fn bad_electrical_input_gets_one_line_and_exit_code_2() {
         (&["--set", "electro.dt_ms=100"], "electro.dt_ms = 100"),
         (&["--set", "electro.smooth_muscle.g_na=-3"], "electro.smooth_muscle.g_na = -3: must be ≥ 0"),
         (&["--set", "electro.smooth_muscle.time_scale=0"], "electro.smooth_muscle.time_scale = 0: must be in (0, 1000]"),
-        (&["--set", "electro.propagation_scheme=\"rk4\""], "unknown variant `rk4`, expected `euler` or `rkl1`"),
+        (&["--set", "electro.propagation_scheme=\"rk4\""], "unknown variant `rk4`, expected one of `euler`, `rkl1`, `crank-nicolson`, `backward-euler`"),
     ];
     let dir = tempfile::tempdir().unwrap();
     expect_bad_runs("waves", dir.path(), &[], cases);
@@ -642,7 +642,8 @@ fn converge_reports_orders_and_gcis() {
         serde_json::from_str(&std::fs::read_to_string(out.join("converge.json")).unwrap()).unwrap();
     assert_eq!(j["axis"], "time");
     assert_eq!(j["levels"].as_array().unwrap().len(), 3);
-    assert_eq!(j["levels"][2]["overrides"][0], "electro.dt_ms=0.0025");
+    // The scenario's 0.005 ms, halved twice.
+    assert_eq!(j["levels"][2]["overrides"][0], "electro.dt_ms=0.00125");
     let act = j["outputs"]
         .as_array()
         .unwrap()

@@ -766,13 +766,34 @@ impl<M: CellModel> Tissue<M> {
                 PropagationScheme::Euler => layer.propagate(dt, self.n_sub[l]),
                 PropagationScheme::Rkl1 => layer.propagate_rkl1(dt, self.n_sub[l]),
                 PropagationScheme::CrankNicolson | PropagationScheme::BackwardEuler => {
-                    layer
-                        .propagate_implicit(dt)
-                        .map_err(|source| ElectroError::Solve {
+                    if let Err(source) = layer.propagate_implicit(dt) {
+                        // A non-finite φ from the reaction, or one so large that the solve's
+                        // first inner products overflow, breaks the solve down: name the node.
+                        let overflow = matches!(source, KrylovError::Breakdown { iterations: 0 });
+                        let bad = layer.phi.iter().position(|p| !p.is_finite()).or_else(|| {
+                            overflow.then(|| {
+                                (0..layer.phi.len())
+                                    .max_by(|&a, &b| layer.phi[a].abs().total_cmp(&layer.phi[b].abs()))
+                                    .unwrap_or(0)
+                            })
+                        });
+                        if let Some(k) = bad {
+                            let (i, j) = layer.grid.ij(k);
+                            return Err(ElectroError::NonFinite {
+                                layer: layer.kind,
+                                t: t_new,
+                                node: k,
+                                i,
+                                j,
+                                dt,
+                            });
+                        }
+                        return Err(ElectroError::Solve {
                             layer: layer.kind,
                             t: self.t,
                             source,
-                        })?;
+                        });
+                    }
                     if let Some(s) = layer.implicit() {
                         self.n_sub[l] = s.mean_applications().ceil() as usize;
                     }
