@@ -773,7 +773,9 @@ impl<M: CellModel> Tissue<M> {
                         let bad = layer.phi.iter().position(|p| !p.is_finite()).or_else(|| {
                             overflow.then(|| {
                                 (0..layer.phi.len())
-                                    .max_by(|&a, &b| layer.phi[a].abs().total_cmp(&layer.phi[b].abs()))
+                                    .max_by(|&a, &b| {
+                                        layer.phi[a].abs().total_cmp(&layer.phi[b].abs())
+                                    })
                                     .unwrap_or(0)
                             })
                         });
