@@ -562,34 +562,53 @@ fn implicit_solves_on_the_stomach_converge_in_few_iterations() {
     }
 }
 
-/// Prints the CV of the calibrated cell at the physiological setting (time scale 1, D = 0.1
-/// cm²/s) against the spacing and the step, for docs/verification.md and the physiological
-/// patch scenario (`cargo test --release -p gastrosim --lib -- --ignored --nocapture
-/// physiological_spacing_report`).
+/// The calibrated cell at the physiological setting (time scale 1, D = 0.1 cm²/s) on a cable,
+/// Crank–Nicolson + Strang (`cargo test --release -p gastrosim --lib -- --ignored --nocapture
+/// physiological_cable`): the table of docs/verification.md. Asserted: the front fails at 0.2
+/// mm, the CV is second order in dz (dt 0.1 ms; 0.05/0.025/0.0125 mm) and in dt (0.05 mm;
+/// 0.4/0.2/0.1 ms), 0.05 mm is within 5 % of the extrapolated value and 0.1 mm is not, and the
+/// extrapolated CV is the independent method-of-lines value 0.909 cm/s within 0.5 %.
 #[test]
-#[ignore]
-fn physiological_spacing_report() {
+#[ignore = "slow: release-mode verification"]
+fn physiological_cable_needs_a_twentieth_of_a_millimetre() {
     use crate::electro::PropagationScheme::CrankNicolson;
     use crate::electro::Splitting::Strang;
     use crate::verify::electro::physiological_cable_cv;
-    for (dz, dt) in [
-        (0.02, 0.1),
-        (0.01, 0.1),
-        (0.0075, 0.1),
-        (0.005, 0.1),
-        (0.0025, 0.1),
-        (0.00125, 0.1),
-        (0.005, 0.4),
-        (0.005, 0.2),
-        (0.005, 0.05),
-    ] {
+    let cv = |dz: f64, dt: f64| {
         let t = std::time::Instant::now();
-        let cv = physiological_cable_cv(dz, dt, CrankNicolson, Strang);
+        let v = physiological_cable_cv(dz, dt, CrankNicolson, Strang);
         println!(
-            "physiological cable, dz = {dz} cm, dt = {dt} ms: CV = {cv:?} cm/s ({:.1} s)",
+            "physiological cable, dz = {dz} cm, dt = {dt} ms: CV = {v:?} cm/s ({:.1} s)",
             t.elapsed().as_secs_f64()
         );
-    }
+        v
+    };
+    assert!(cv(0.02, 0.1).is_err(), "a front at 0.2 mm should fail");
+    let x: Vec<f64> = [0.01, 0.0075, 0.005, 0.0025, 0.00125]
+        .iter()
+        .map(|&dz| cv(dz, 0.1).unwrap())
+        .collect();
+    let t: Vec<f64> = [0.4, 0.2, 0.05]
+        .iter()
+        .map(|&dt| cv(0.005, dt).unwrap())
+        .collect();
+    let (x3, x4, x5) = (x[2], x[3], x[4]);
+    let order_x = ((x4 - x3) / (x5 - x4)).log2();
+    // dt levels 0.4, 0.2, 0.1 (= x3), 0.05.
+    let order_t = ((t[1] - t[0]) / (x3 - t[1])).log2();
+    let dz_limit = x5 + (x5 - x4) / 3.0;
+    let dt_corr = (t[2] - x3) * 4.0 / 3.0;
+    let converged = dz_limit + dt_corr;
+    println!("orders: dz {order_x:.3}, dt {order_t:.3}; extrapolated CV {converged:.4} cm/s");
+    assert!((1.7..2.6).contains(&order_x), "order in dz {order_x}");
+    assert!((1.7..2.4).contains(&order_t), "order in dt {order_t}");
+    assert!((converged - 0.909).abs() / 0.909 < 5e-3, "{converged}");
+    assert!((x3 - converged).abs() / converged < 0.05, "0.05 mm: {x3}");
+    assert!(
+        (x[0] - converged).abs() / converged > 0.05,
+        "0.1 mm: {}",
+        x[0]
+    );
 }
 
 /// Pure diffusion (Nagumo with k = 0) of `phi0` under the operator `prop()`: the explicit
