@@ -68,9 +68,9 @@ pub fn dot(a: &[f64], b: &[f64], partials: &mut [f64]) -> f64 {
     partials[..nb].iter().sum()
 }
 
-/// `y[k] = f(k-th entries)` over one output and up to three inputs, on one thread below
-/// [`BLOCK`] entries.
-fn map1(y: &mut [f64], f: impl Fn(usize, &mut f64) + Sync) {
+/// `f(k, &mut y[k])` for every entry, in parallel blocks above [`BLOCK`] entries and on one
+/// thread below (elementwise, so the same bits for any number of threads).
+pub fn map1(y: &mut [f64], f: impl Fn(usize, &mut f64) + Sync) {
     if y.len() <= BLOCK {
         y.iter_mut().enumerate().for_each(|(k, v)| f(k, v));
     } else {

@@ -132,14 +132,13 @@ impl ThetaStep {
         let m: &[f64] = mass;
         // b = h M B φⁿ.
         prop.apply(phi, delta);
-        rhs.iter_mut()
-            .zip(delta.iter().zip(m))
-            .for_each(|(b, (i, m))| *b = h * m * i);
+        {
+            let d: &[f64] = delta;
+            krylov::map1(rhs, |k, b| *b = h * m[k] * d[k]);
+        }
         let apply = |x: &[f64], y: &mut [f64]| {
             prop.apply(x, y);
-            y.iter_mut()
-                .zip(x.iter().zip(m))
-                .for_each(|(y, (x, m))| *y = m * (x - th * *y));
+            krylov::map1(y, |k, v| *v = m[k] * (x[k] - th * *v));
         };
         let pre = |r: &[f64], z: &mut [f64]| ring.solve(r, z);
         let s = if symmetric {
@@ -147,7 +146,10 @@ impl ThetaStep {
         } else {
             krylov::bicgstab(apply, pre, rhs, delta, *tol, ws)?
         };
-        phi.iter_mut().zip(delta.iter()).for_each(|(p, d)| *p += d);
+        {
+            let d: &[f64] = delta;
+            krylov::map1(phi, |k, p| *p += d[k]);
+        }
         self.solves += 1;
         self.applications += s.applications as u64 + 1;
         self.max_iterations_seen = self.max_iterations_seen.max(s.iterations);

@@ -346,6 +346,20 @@ impl<M: CellModel> Layer<M> {
         y
     }
 
+    /// The error of a non-finite φ at node `k` in the step that ended at `t` (ms) and lasted
+    /// `dt`.
+    fn non_finite(&self, k: usize, t: f64, dt: f64) -> ElectroError {
+        let (i, j) = self.grid.ij(k);
+        ElectroError::NonFinite {
+            layer: self.kind,
+            t,
+            node: k,
+            i,
+            j,
+            dt,
+        }
+    }
+
     /// Keep φ at the start of a step for the activation-time interpolation.
     fn begin_step(&mut self) {
         self.prev.copy_from_slice(&self.phi);
@@ -780,15 +794,7 @@ impl<M: CellModel> Tissue<M> {
                             })
                         });
                         if let Some(k) = bad {
-                            let (i, j) = layer.grid.ij(k);
-                            return Err(ElectroError::NonFinite {
-                                layer: layer.kind,
-                                t: t_new,
-                                node: k,
-                                i,
-                                j,
-                                dt,
-                            });
+                            return Err(layer.non_finite(k, t_new, dt));
                         }
                         return Err(ElectroError::Solve {
                             layer: layer.kind,
@@ -805,15 +811,7 @@ impl<M: CellModel> Tissue<M> {
                 layer.reaction_adjoint(0.5 * dt);
             }
             if let Some(k) = layer.record_activation(t_new, dt, self.threshold) {
-                let (i, j) = layer.grid.ij(k);
-                return Err(ElectroError::NonFinite {
-                    layer: layer.kind,
-                    t: t_new,
-                    node: k,
-                    i,
-                    j,
-                    dt,
-                });
+                return Err(layer.non_finite(k, t_new, dt));
             }
         }
         self.t = t_new;

@@ -332,35 +332,23 @@ fn section_5_2_spacing_report() {
 /// conserves Σ A φ to round-off.
 #[test]
 fn rkl1_super_step_is_first_order_stable_and_conservative_on_pure_diffusion() {
-    use crate::electro::nagumo::{Nagumo, NagumoParams};
-    use crate::electro::{Layer, LayerKind, PropagationScheme, Tissue};
+    use crate::electro::{LayerKind, PropagationScheme, Tissue};
     let tube = || tube_operator(0.3, 4.0, 0.1, 1.0).unwrap();
     let (grid, x, _) = tube();
-    let layer = || {
-        let mut l = Layer::new(
-            LayerKind::Circular,
-            grid,
-            Nagumo {
-                p: NagumoParams { k: 0.0, a: 0.1 },
-            },
-            tube().2,
-        );
-        let phi: Vec<f64> = x
-            .iter()
-            .map(|&[xx, _, z]| (-(z - 1.5) * (z - 1.5) / 0.3).exp() + 0.2 * xx)
-            .collect();
-        l.set_phi(&phi);
-        l
-    };
-    let limit = layer().propagation_dt_limit();
+    let phi0: Vec<f64> = x
+        .iter()
+        .map(|&[xx, _, z]| (-(z - 1.5) * (z - 1.5) / 0.3).exp() + 0.2 * xx)
+        .collect();
+    let (limit, runner) = diffusion_runner(
+        grid,
+        LayerKind::Circular,
+        || tube().2,
+        &phi0,
+        Tissue::<crate::electro::nagumo::Nagumo>::DEFAULT_TOLERANCE,
+    );
     let t_end = 40.0 * limit;
     let run = |dt: f64, scheme: PropagationScheme, safety: f64| -> Vec<f64> {
-        let mut t = Tissue::new(vec![layer()], vec![], dt, safety, 0.5).with_scheme(scheme);
-        let n = (t_end / dt).round() as usize;
-        for _ in 0..n {
-            t.step().unwrap();
-        }
-        t.layers()[0].phi().to_vec()
+        runner(dt, (t_end / dt).round() as usize, scheme, safety)
     };
     let reference = run(t_end / 4.0, PropagationScheme::Euler, 1e-3);
     let area = SurfaceDiffusion::new(
@@ -375,7 +363,7 @@ fn rkl1_super_step_is_first_order_stable_and_conservative_on_pure_diffusion() {
     .areas()
     .to_vec();
     let charge = |p: &[f64]| p.iter().zip(&area).map(|(a, b)| a * b).sum::<f64>();
-    let q0 = charge(layer().phi());
+    let q0 = charge(&phi0);
     let mut errs = vec![];
     for m in [1usize, 2, 4, 8] {
         let phi = run(t_end / m as f64, PropagationScheme::Rkl1, 0.9);
