@@ -2,13 +2,15 @@
 //!
 //! ```text
 //! gastrosim run [FILE.toml | --scenario NAME] [--out DIR] [--set key.path=value]...
+//! gastrosim run --resume DIR
 //! gastrosim check FILE.toml [--set key.path=value]...
 //! gastrosim scenarios
 //! gastrosim cell [--model NAME] [--set key=value]...
 //! gastrosim verify [--only SUBSTRING]
 //! gastrosim converge [FILE.toml | --scenario NAME] [--in space|time] [--levels 3] [--ratio R] [--out DIR]
 //! ```
-//! Exit codes: 0 success, 1 a run that failed after starting, 2 bad input.
+//! Exit codes: 0 success, 1 a run that failed (or stopped incomplete) after starting, 2 bad
+//! input, 130 / 143 a run interrupted by SIGINT / SIGTERM (resumable with `--resume`).
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -44,6 +46,10 @@ enum Cmd {
         /// Override a scenario value, e.g. `--set pressure.p_kpa=0.5` (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Continue the run in DIR from its checkpoint (`DIR/checkpoint.gsck`), with the
+        /// scenario it holds; the outputs are bitwise those of an uninterrupted run.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["file", "scenario", "set", "out"])]
+        resume: Option<PathBuf>,
     },
     /// Validate a scenario file without running it and print the resolved scenario.
     Check {
@@ -148,6 +154,29 @@ fn load(
     }
 }
 
+/// Refuse an output folder whose `scenario.toml` (the resolved scenario every run writes)
+/// is the input file itself.
+fn refuse_overwriting_input(file: &Option<PathBuf>, out: &std::path::Path) -> Result<(), Failure> {
+    let Some(file) = file else { return Ok(()) };
+    let target = out.join("scenario.toml");
+    let same = match (std::fs::canonicalize(file), std::fs::canonicalize(&target)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if same {
+        return Err(Failure {
+            code: 2,
+            msg: format!(
+                "--out {}: the run writes the resolved scenario to {}, which is the input file {}; choose another --out (or copy the file elsewhere)",
+                out.display(),
+                target.display(),
+                file.display()
+            ),
+        });
+    }
+    Ok(())
+}
+
 struct Bar {
     bar: Option<ProgressBar>,
     last_log: std::time::Instant,
@@ -228,26 +257,63 @@ impl Observer for Bar {
     }
 }
 
+/// SIGINT and SIGTERM raise `interrupt` (the run stops at the next step boundary, writes
+/// its final frame, checkpoint and summary); a second one ends the process at once with
+/// 128 + the signal.
+fn install_signal_handlers(interrupt: &gastrosim::simulation::Interrupt) {
+    #[cfg(unix)]
+    {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        use std::sync::atomic::AtomicBool;
+        use std::sync::Arc;
+        let again = Arc::new(AtomicBool::new(false));
+        for sig in [SIGINT, SIGTERM] {
+            // Registered first, so that it sees the flag the first signal's handler sets.
+            let _ = signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, again.clone());
+            let _ = signal_hook::flag::register(sig, again.clone());
+            let _ = signal_hook::flag::register_usize(sig, interrupt.flag(), sig as usize);
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = interrupt;
+}
+
 fn run_cmd(
     file: Option<PathBuf>,
     scenario: Option<String>,
     out: PathBuf,
     set: Vec<String>,
+    resume: Option<PathBuf>,
 ) -> Result<(), Failure> {
-    let scn = load(&file, &scenario, &set)?;
+    let interrupt = gastrosim::simulation::Interrupt::new();
+    let opts = gastrosim::run::RunOptions {
+        interrupt: Some(interrupt.clone()),
+    };
     let mut obs = Bar::new();
-    obs.note(&format!("scenario '{}': {}", scn.name, scn.description));
-    let res = gastrosim::run::run(&scn, &out, &mut obs);
+    let res = match &resume {
+        Some(dir) => {
+            obs.note(&format!("resuming the run in {}", dir.display()));
+            install_signal_handlers(&interrupt);
+            gastrosim::run::resume(dir, &mut obs, &opts)
+        }
+        None => {
+            let scn = load(&file, &scenario, &set)?;
+            refuse_overwriting_input(&file, &out)?;
+            obs.note(&format!("scenario '{}': {}", scn.name, scn.description));
+            install_signal_handlers(&interrupt);
+            gastrosim::run::run_with(&scn, &out, &mut obs, &opts)
+        }
+    };
     obs.finish();
+    let signal_code = || interrupt.raised().map_or(1, |s| 128 + s as i32);
     match res {
         Ok(o) => {
             let s = &o.summary;
             println!(
                 "status      {}",
                 match s.status {
-                    Status::Complete => "complete",
-                    Status::Incomplete => "INCOMPLETE",
-                    Status::Failed => "FAILED",
+                    Status::Complete => "complete".to_string(),
+                    other => other.name().to_uppercase(),
                 }
             );
             if let Some(r) = &s.reason {
@@ -354,16 +420,27 @@ fn run_cmd(
                     st.min, st.mean, st.max
                 );
             }
-            if s.status == Status::Incomplete {
-                return Err(Failure {
+            match s.status {
+                Status::Incomplete => Err(Failure {
                     code: 1,
                     msg: "run incomplete (see summary.json)".into(),
-                });
+                }),
+                Status::Interrupted => Err(Failure {
+                    code: signal_code(),
+                    msg: format!(
+                        "{} (summary.json written with status \"interrupted\"; continue with `gastrosim run --resume {}`)",
+                        s.reason.as_deref().unwrap_or("run interrupted"),
+                        o.out.display()
+                    ),
+                }),
+                _ => Ok(()),
             }
-            Ok(())
         }
         Err(e) => {
-            let code = e.exit_code();
+            let code = match &e {
+                RunError::Interrupted(_) => signal_code(),
+                _ => e.exit_code(),
+            };
             let msg = match &e {
                 RunError::Failed {
                     summary_written: true,
@@ -372,6 +449,9 @@ fn run_cmd(
                 RunError::Failed { .. } => format!("{e} (summary.json could not be written)"),
                 RunError::Incomplete(_) => {
                     format!("{e} (summary.json written with status \"incomplete\")")
+                }
+                RunError::Interrupted(_) => {
+                    format!("{e} (summary.json written with status \"interrupted\")")
                 }
                 _ => e.to_string(),
             };
@@ -728,13 +808,15 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
         scenario: None,
         out: PathBuf::from("results"),
         set: vec![],
+        resume: None,
     }) {
         Cmd::Run {
             file,
             scenario,
             out,
             set,
-        } => run_cmd(file, scenario, out, set),
+            resume,
+        } => run_cmd(file, scenario, out, set, resume),
         Cmd::Check {
             file,
             scenario,

@@ -16,6 +16,8 @@ pub enum Entry {
     F64(Vec<f64>),
     /// Counters and codes.
     U64(Vec<u64>),
+    /// Text (a writer's accumulated table, names).
+    Text(String),
 }
 
 /// A snapshot: named arrays in the order they were written.
@@ -40,7 +42,7 @@ pub enum StateError {
         /// Values in the snapshot.
         got: usize,
     },
-    /// An entry holds the other number type.
+    /// An entry holds another type.
     #[error("state entry '{name}' holds {got} values, the model needs {expected} values")]
     Type {
         /// Entry name.
@@ -82,6 +84,7 @@ impl State {
                                     && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
                             }
                             (Entry::U64(x), Entry::U64(y)) => x == y,
+                            (Entry::Text(x), Entry::Text(y)) => x == y,
                             _ => false,
                         }
                 })
@@ -120,6 +123,18 @@ impl State {
         self.put(name, Entry::U64(v.to_vec()));
     }
 
+    /// Add text.
+    pub fn put_text(&mut self, name: &str, v: &str) {
+        self.put(name, Entry::Text(v.to_string()));
+    }
+
+    /// Add every entry of `other` (replacing those of the same name).
+    pub fn extend(&mut self, other: &State) {
+        for (n, e) in &other.entries {
+            self.put(n, e.clone());
+        }
+    }
+
     fn get(&self, name: &str) -> Result<&Entry, StateError> {
         self.entries
             .iter()
@@ -132,7 +147,7 @@ impl State {
     pub fn f64s(&self, name: &str) -> Result<&[f64], StateError> {
         match self.get(name)? {
             Entry::F64(v) => Ok(v),
-            Entry::U64(_) => Err(wrong_type(name, "floating-point", "integer")),
+            other => Err(wrong_type(name, "floating-point", other.kind())),
         }
     }
 
@@ -140,8 +155,21 @@ impl State {
     pub fn u64s(&self, name: &str) -> Result<&[u64], StateError> {
         match self.get(name)? {
             Entry::U64(v) => Ok(v),
-            Entry::F64(_) => Err(wrong_type(name, "integer", "floating-point")),
+            other => Err(wrong_type(name, "integer", other.kind())),
         }
+    }
+
+    /// Text of an entry.
+    pub fn text(&self, name: &str) -> Result<&str, StateError> {
+        match self.get(name)? {
+            Entry::Text(v) => Ok(v),
+            other => Err(wrong_type(name, "text", other.kind())),
+        }
+    }
+
+    /// Whether an entry of this name exists.
+    pub fn has(&self, name: &str) -> bool {
+        self.entries.iter().any(|(n, _)| n == name)
     }
 
     /// Floating-point values of an entry that must hold exactly `n` of them.
@@ -189,6 +217,17 @@ impl State {
             *o = [c[0], c[1]];
         }
         Ok(())
+    }
+}
+
+impl Entry {
+    /// What the entry holds, for messages.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Entry::F64(_) => "floating-point",
+            Entry::U64(_) => "integer",
+            Entry::Text(_) => "text",
+        }
     }
 }
 

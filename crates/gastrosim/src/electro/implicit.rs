@@ -86,6 +86,23 @@ impl ThetaStep {
         }
     }
 
+    /// The statistics counters `[solves, operator applications, most iterations of one
+    /// solve]` (for a snapshot).
+    pub fn counters(&self) -> [u64; 3] {
+        [
+            self.solves,
+            self.applications,
+            self.max_iterations_seen as u64,
+        ]
+    }
+
+    /// Set the statistics counters (from a snapshot; [`Self::counters`]).
+    pub fn set_counters(&mut self, c: [u64; 3]) {
+        self.solves = c[0];
+        self.applications = c[1];
+        self.max_iterations_seen = c[2] as usize;
+    }
+
     /// Most Krylov iterations of one solve so far.
     pub fn max_iterations(&self) -> usize {
         self.max_iterations_seen

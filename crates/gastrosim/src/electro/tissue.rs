@@ -740,17 +740,22 @@ impl<M: CellModel> Tissue<M> {
         &self.n_sub
     }
 
-    /// Write the electrical state (clock, and per layer φ, the other state variables and
-    /// the activation times) into `out` under `prefix`. The propagation operators are not
-    /// written: they follow from the surface they were assembled on.
+    /// Write the electrical state (clock, operator applications per step, and per layer φ,
+    /// the other state variables, the activation times and the implicit solver's
+    /// statistics) into `out` under `prefix`. The propagation operators are not written:
+    /// they follow from the surface they were assembled on.
     pub fn save_state(&self, prefix: &str, out: &mut State) {
         out.put_f64(&format!("{prefix}.t"), &[self.t]);
         out.put_u64(&format!("{prefix}.steps"), &[self.steps]);
+        let n_sub: Vec<u64> = self.n_sub.iter().map(|&n| n as u64).collect();
+        out.put_u64(&format!("{prefix}.applications"), &n_sub);
         for l in &self.layers {
             let key = |k: &str| format!("{prefix}.{}.{k}", l.kind.name());
             out.put_f64(&key("phi"), &l.phi);
             out.put_f64(&key("other"), &l.other);
             out.put_f64(&key("act"), &l.act);
+            let solver = l.implicit.as_ref().map(|s| s.counters());
+            out.put_u64(&key("solver"), solver.as_ref().map_or(&[], |c| &c[..]));
         }
     }
 
@@ -758,11 +763,20 @@ impl<M: CellModel> Tissue<M> {
     pub fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
         self.t = s.f64s_exact(&format!("{prefix}.t"), 1)?[0];
         self.steps = s.u64s_exact(&format!("{prefix}.steps"), 1)?[0];
+        let n_sub = s.u64s_exact(&format!("{prefix}.applications"), self.n_sub.len())?;
+        for (n, &m) in self.n_sub.iter_mut().zip(n_sub) {
+            *n = m as usize;
+        }
         for l in &mut self.layers {
             let key = |k: &str| format!("{prefix}.{}.{k}", l.kind.name());
             s.read_f64(&key("phi"), &mut l.phi)?;
             s.read_f64(&key("other"), &mut l.other)?;
             s.read_f64(&key("act"), &mut l.act)?;
+            let want = if l.implicit.is_some() { 3 } else { 0 };
+            let c = s.u64s_exact(&key("solver"), want)?;
+            if let Some(solver) = l.implicit.as_mut() {
+                solver.set_counters([c[0], c[1], c[2]]);
+            }
         }
         Ok(())
     }

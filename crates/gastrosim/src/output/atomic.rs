@@ -7,6 +7,20 @@ use std::fs;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+
+/// Every path committed by this process and not yet claimed by a run's manifest
+/// ([`take_written_under`]).
+static WRITTEN: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// The paths committed under `dir` since the last call for it (for a run's manifest of the
+/// files it wrote; `crate::output::guard`).
+pub fn take_written_under(dir: &Path) -> Vec<PathBuf> {
+    let mut w = WRITTEN.lock().unwrap_or_else(|e| e.into_inner());
+    let (mine, rest): (Vec<PathBuf>, Vec<PathBuf>) = w.drain(..).partition(|p| p.starts_with(dir));
+    *w = rest;
+    mine
+}
 
 /// A unique temporary path next to `path`, keeping its extension (some encoders pick the
 /// format from it): `.<name>.<pid>.<n>.tmp.<ext>`.
@@ -27,6 +41,43 @@ fn temporary(path: &Path) -> io::Result<PathBuf> {
     )))
 }
 
+/// The pid in the name of a temporary file of [`temporary`] (`.<name>.<pid>.<n>.tmp<ext>`).
+fn temporary_pid(file_name: &str) -> Option<u32> {
+    let rest = file_name.strip_prefix('.')?;
+    let at = rest.rfind(".tmp")?;
+    let tail = &rest[at + 4..];
+    if !(tail.is_empty() || tail.starts_with('.')) {
+        return None;
+    }
+    let mut parts = rest[..at].rsplitn(3, '.');
+    let _n: u64 = parts.next()?.parse().ok()?;
+    let pid: u32 = parts.next()?.parse().ok()?;
+    parts.next().filter(|name| !name.is_empty())?;
+    Some(pid)
+}
+
+/// Remove, under `dir` (recursively), the temporary files that a process killed while
+/// writing left behind: those named by [`temporary`] whose process is not alive (`alive`).
+/// Returns how many were removed.
+pub fn remove_stale_temporaries(dir: &Path, alive: &dyn Fn(u32) -> bool) -> usize {
+    let mut removed = 0;
+    let Ok(rd) = fs::read_dir(dir) else {
+        return 0;
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        let Ok(ft) = e.file_type() else { continue };
+        if ft.is_dir() {
+            removed += remove_stale_temporaries(&p, alive);
+        } else if let Some(pid) = temporary_pid(&e.file_name().to_string_lossy()) {
+            if !alive(pid) && fs::remove_file(&p).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
 /// Create the parent folder of `path` if needed.
 fn ensure_parent(path: &Path) -> io::Result<()> {
     match path.parent() {
@@ -41,8 +92,14 @@ fn commit(tmp: &Path, path: &Path, written: io::Result<()>) -> io::Result<()> {
         fs::File::open(tmp)?.sync_all()?;
         fs::rename(tmp, path)
     });
-    if result.is_err() {
-        let _ = fs::remove_file(tmp);
+    match result {
+        Ok(()) => WRITTEN
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(path.to_path_buf()),
+        Err(_) => {
+            let _ = fs::remove_file(tmp);
+        }
     }
     result
 }
@@ -137,5 +194,31 @@ mod tests {
         assert!(leftovers(&dir.path().join("sub")).is_empty());
         // A path without a file name is refused.
         assert!(write_bytes(Path::new("/"), b"x").is_err());
+    }
+
+    #[test]
+    fn temporaries_of_dead_writers_are_found_and_removed() {
+        let p = temporary(Path::new("/x/animation.gif")).unwrap();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        assert_eq!(temporary_pid(&name), Some(std::process::id()));
+        assert_eq!(temporary_pid(".summary.json.42.7.tmp"), Some(42));
+        for other in [
+            "summary.json",
+            ".hidden",
+            ".a.tmp",
+            ".a.x.1.tmp",
+            ".a.1.2.tmpx",
+            "a.1.2.tmp",
+        ] {
+            assert_eq!(temporary_pid(other), None, "{other}");
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let sub = dir.path().join("figures");
+        fs::create_dir_all(&sub).unwrap();
+        fs::write(sub.join(".animation.gif.42.7.tmp.gif"), b"half").unwrap();
+        fs::write(sub.join(".probes.png.43.1.tmp.png"), b"half").unwrap();
+        fs::write(sub.join("keep.png"), b"x").unwrap();
+        assert_eq!(remove_stale_temporaries(dir.path(), &|pid| pid == 43), 1);
+        assert!(sub.join(".probes.png.43.1.tmp.png").exists() && sub.join("keep.png").exists());
     }
 }

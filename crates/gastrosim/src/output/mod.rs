@@ -4,6 +4,8 @@
 //! drawn by [`crate::plot`].
 
 pub mod atomic;
+pub mod checkpoint;
+pub mod guard;
 pub mod summary;
 pub mod tables;
 pub mod vtk;

@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 /// Contents of `summary.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Summary {
-    /// `complete`, `incomplete` or `failed`.
+    /// `complete`, `incomplete`, `failed`, `interrupted` or `running`.
     pub status: Status,
     /// Why the run is incomplete or failed.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -266,6 +266,16 @@ impl Summary {
             electro: None,
             coupling: None,
         }
+    }
+
+    /// The summary of a run in progress (`status = running`) at time `t` (ms) after `steps`
+    /// steps: what a killed run leaves behind.
+    pub fn running(run: RunFacts, t: f64, steps: u64) -> Self {
+        let mut s = Self::before_start(run, steps, f64::NAN);
+        s.status = Status::Running;
+        s.t_end = units::to_seconds(t);
+        s.equilibrium_residual = None;
+        s
     }
 
     /// The JSON text.

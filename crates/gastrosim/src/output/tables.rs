@@ -138,6 +138,54 @@ impl Envelope {
     }
 }
 
+impl Envelope {
+    /// Write the envelope (names, statistics and running sums) under `name` into `out`.
+    pub fn save_state(&self, name: &str, out: &mut crate::state::State) {
+        let mut keys = String::new();
+        let mut values = Vec::new();
+        for (r, m) in &self.regions {
+            for (f, st) in m {
+                let sum = self
+                    .sums
+                    .get(&(r.clone(), f.clone()))
+                    .copied()
+                    .unwrap_or(0.0);
+                keys.push_str(&format!("{r}\t{f}\n"));
+                values.extend_from_slice(&[st.min, st.mean, st.max, sum]);
+            }
+        }
+        out.put_text(&format!("{name}.keys"), &keys);
+        out.put_f64(&format!("{name}.values"), &values);
+        out.put_u64(&format!("{name}.samples"), &[self.samples as u64]);
+    }
+
+    /// Read back what [`Self::save_state`] wrote.
+    pub fn restore_state(
+        &mut self,
+        name: &str,
+        s: &crate::state::State,
+    ) -> Result<(), crate::state::StateError> {
+        let keys = s.text(&format!("{name}.keys"))?;
+        let lines: Vec<&str> = keys.lines().collect();
+        let values = s.f64s_exact(&format!("{name}.values"), 4 * lines.len())?;
+        *self = Envelope::default();
+        self.samples = s.u64s_exact(&format!("{name}.samples"), 1)?[0] as usize;
+        for (line, v) in lines.iter().zip(values.chunks_exact(4)) {
+            let (r, f) = line.split_once('\t').unwrap_or((line, ""));
+            self.regions.entry(r.to_string()).or_default().insert(
+                f.to_string(),
+                Stats {
+                    min: v[0],
+                    mean: v[1],
+                    max: v[2],
+                },
+            );
+            self.sums.insert((r.to_string(), f.to_string()), v[3]);
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

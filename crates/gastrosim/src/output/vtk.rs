@@ -354,6 +354,11 @@ impl PvdCollection {
         &self.entries
     }
 
+    /// Replace the entries (a writer continuing from a checkpoint); writes nothing.
+    pub fn set_entries(&mut self, entries: Vec<(f64, String)>) {
+        self.entries = entries;
+    }
+
     /// Path of the `.pvd` file.
     pub fn path(&self) -> &Path {
         &self.path

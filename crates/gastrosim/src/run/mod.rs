@@ -14,14 +14,17 @@ mod cell;
 mod conclusion;
 mod messages;
 mod phases;
+mod session;
 
 pub use crate::simulation::{Observer, Progress, Silent, Status};
 pub use cell::run_cell;
 pub use phases::{inflate, relax, setup_coupled, Inflated, NotInflated};
+pub use session::{read_checkpoint, RunOptions, CHECKPOINT_FILE};
 
 use crate::geometry::ReferenceSurface;
 use crate::mechanics::{MembraneStepper, Mode};
 use crate::model::Field;
+use crate::output::guard::{Manifest, OutputLock};
 use crate::output::summary::Summary;
 use crate::output::{prepare_output_dir, OutputError};
 use crate::scenario::{Scenario, ScenarioError, TimeMode};
@@ -63,6 +66,16 @@ pub enum RunError {
     /// `incomplete`.
     #[error("run incomplete: {0}")]
     Incomplete(String),
+    /// The run was interrupted before its loop started (exit code 1 here; the CLI exits with
+    /// 128 + the signal); `summary.json` says `interrupted`.
+    #[error("run interrupted: {0}")]
+    Interrupted(String),
+    /// The checkpoint to resume from cannot be used (exit code 2).
+    #[error(transparent)]
+    Checkpoint(#[from] crate::output::checkpoint::CheckpointError),
+    /// The output folder is in use by another run, or cannot be locked (exit code 2).
+    #[error(transparent)]
+    Guard(#[from] crate::output::guard::GuardError),
 }
 
 /// The cause of a [`RunError::Failed`].
@@ -72,7 +85,7 @@ impl RunError {
     /// Process exit code: 2 for bad input, 1 for a run that failed after starting.
     pub fn exit_code(&self) -> i32 {
         match self {
-            RunError::Failed { .. } | RunError::Incomplete(_) => 1,
+            RunError::Failed { .. } | RunError::Incomplete(_) | RunError::Interrupted(_) => 1,
             _ => 2,
         }
     }
@@ -180,10 +193,90 @@ pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
 
 /// Run a scenario and write its outputs into `out`.
 pub fn run(scn: &Scenario, out: &Path, obs: &mut dyn Observer) -> Result<RunOutcome, RunError> {
+    run_with(scn, out, obs, &RunOptions::default())
+}
+
+/// Run a scenario with `opts` (an interrupt) and write its outputs into `out`. The folder is
+/// locked for the run (a second run into it is refused), the files the previous run there
+/// wrote (its manifest) are removed first, and the run keeps its own manifest.
+pub fn run_with(
+    scn: &Scenario,
+    out: &Path,
+    obs: &mut dyn Observer,
+    opts: &RunOptions,
+) -> Result<RunOutcome, RunError> {
     prepare_output_dir(out)?;
+    let _lock = OutputLock::acquire(out)?;
+    Manifest::read(out).remove_files()?;
+    // A checkpoint of an earlier run (of a version without manifests) is not this run's.
+    let stale = out.join(CHECKPOINT_FILE);
+    if stale.exists() {
+        std::fs::remove_file(&stale).map_err(|e| OutputError::io(&stale, e))?;
+    }
+    let result = dispatch(scn, out, obs, opts, None);
+    finish_manifest(out, result)
+}
+
+/// Continue the run in `out` from its checkpoint (`checkpoint.gsck`), with the scenario the
+/// checkpoint holds; the outputs are bitwise those of the run that was never stopped (apart
+/// from wall times).
+pub fn resume(
+    out: &Path,
+    obs: &mut dyn Observer,
+    opts: &RunOptions,
+) -> Result<RunOutcome, RunError> {
+    if !out.is_dir() {
+        return Err(RunError::Scenario(crate::scenario::invalid(
+            "--resume",
+            out.display(),
+            "is not a folder of a run".into(),
+        )));
+    }
+    let _lock = OutputLock::acquire(out)?;
+    let path = out.join(CHECKPOINT_FILE);
+    if !path.exists() {
+        return Err(RunError::Scenario(crate::scenario::invalid(
+            "--resume",
+            out.display(),
+            format!(
+                "holds no {CHECKPOINT_FILE}: a run writes one every output.checkpoint_every_s of its main phase, on an interrupt and at the end (none before a coupled run's inflation is over); run the scenario again"
+            ),
+        )));
+    }
+    let ck = read_checkpoint(out)?;
+    let source = path.display().to_string();
+    let scn = Scenario::from_toml(&ck.scenario, Some(&source), &[])?;
+    let result = dispatch(&scn, out, obs, opts, Some(ck.state));
+    finish_manifest(out, result)
+}
+
+/// Record the run's files in the manifest of `out`; a run that succeeded and whose manifest
+/// cannot be written has failed.
+fn finish_manifest(
+    out: &Path,
+    result: Result<RunOutcome, RunError>,
+) -> Result<RunOutcome, RunError> {
+    let recorded = Manifest::record(out);
+    match (result, recorded) {
+        (Ok(_), Err(e)) => Err(RunError::Failed {
+            message: e.to_string(),
+            summary_written: true,
+            source: Some(Box::new(e)),
+        }),
+        (r, _) => r,
+    }
+}
+
+fn dispatch(
+    scn: &Scenario,
+    out: &Path,
+    obs: &mut dyn Observer,
+    opts: &RunOptions,
+    resume: Option<crate::state::State>,
+) -> Result<RunOutcome, RunError> {
     match scn.time.mode {
-        TimeMode::Frozen => phases::run_frozen(scn, out, obs),
-        TimeMode::Electromechanical => phases::run_electromechanical(scn, out, obs),
-        TimeMode::Relax | TimeMode::Dynamic => phases::run_mechanics(scn, out, obs),
+        TimeMode::Frozen => phases::run_frozen(scn, out, obs, opts, resume),
+        TimeMode::Electromechanical => phases::run_electromechanical(scn, out, obs, opts, resume),
+        TimeMode::Relax | TimeMode::Dynamic => phases::run_mechanics(scn, out, obs, opts, resume),
     }
 }

@@ -3,6 +3,7 @@
 
 use super::conclusion::{Conclusion, Sections};
 use super::messages::{describe, step_too_large, Context, Describe, Phase};
+use super::session::Session;
 use super::{RunError, RunOutcome};
 use crate::electro::{Cell, CellModel, PropagationScheme, Tissue};
 use crate::geometry::ReferenceSurface;
@@ -15,9 +16,10 @@ use crate::output::summary::{electro_summary, CouplingSummary};
 use crate::output::{write_atomic, OutputError};
 use crate::scenario::{PressureKind, Scenario};
 use crate::simulation::{
-    Callback, Clock, Control, Goal, Limit, Next, Observer, Outcome, ProgressReporter, Schedule,
-    Simulation, Status, Stopped,
+    Callback, Clock, Control, Goal, Interrupt, Limit, Next, Observer, Outcome, ProgressReporter,
+    Schedule, Simulation, Status, Stopped,
 };
+use crate::state::State;
 use crate::units;
 use crate::writers::{write_maps, FrameWriter, MapsWriter, ProbeWriter, RegionsWriter};
 use std::path::Path;
@@ -51,14 +53,42 @@ impl Callback<MechanicsModel> for Equilibrium {
     }
 }
 
-/// Report the progress of the phase to `obs` (every 0.25 s of wall time), run the loop to
-/// its end, and hand back the model and the outcome.
+/// Put the session's guards on the loop (the interrupt, checkpoints and the running summary;
+/// [`Session::attach`]), report the progress of the phase to `obs` (every 0.25 s of wall
+/// time), continue from the session's checkpoint if it is resumed, run the loop to its end,
+/// and hand back the model and the outcome. A checkpoint that does not fit the loop is
+/// refused (exit 2).
 fn run_reporting<'a, M: Model + 'a>(
     mut sim: Simulation<'a, M>,
     obs: &'a mut dyn Observer,
     phase: &'static str,
     goal: Goal,
+    session: &'a Session,
+) -> Result<(M, Outcome<M::Error>), RunError> {
+    session.attach(&mut sim);
+    sim.add_callback(
+        Schedule::every_wall_s(PROGRESS_EVERY_S),
+        ProgressReporter::new(obs, phase, goal),
+    );
+    if let Some(state) = session.resumed() {
+        sim.resume(state).map_err(super::session::misfit)?;
+    }
+    sim.run();
+    let (model, outcome) = sim.finish();
+    Ok((model, outcome.expect("the loop has run")))
+}
+
+/// Report the progress of a phase without guards (an inflation) and run it.
+fn run_plain<'a, M: Model + 'a>(
+    mut sim: Simulation<'a, M>,
+    obs: &'a mut dyn Observer,
+    phase: &'static str,
+    goal: Goal,
+    interrupt: Option<&Interrupt>,
 ) -> (M, Outcome<M::Error>) {
+    if let Some(i) = interrupt {
+        sim.interrupt_on(i.clone());
+    }
     sim.add_callback(
         Schedule::every_wall_s(PROGRESS_EVERY_S),
         ProgressReporter::new(obs, phase, goal),
@@ -111,11 +141,17 @@ pub(super) fn run_mechanics(
     scn: &Scenario,
     out: &Path,
     obs: &mut dyn Observer,
+    opts: &super::RunOptions,
+    resume: Option<State>,
 ) -> Result<RunOutcome, RunError> {
     let start = Instant::now();
     let (resolved, surf, stepper) = super::setup(scn)?;
-    write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes())?;
     let probes = resolved.probe_nodes(&surf)?;
+    let session = Session::new(&resolved, out, surf.grid, opts, resume);
+    let c = Conclusion::new(&resolved, out, start, Phase::Mechanics);
+    if let Err(e) = write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes()) {
+        return Err(c.fail(surf.grid, e.to_string(), Some(Box::new(e))));
+    }
     obs.note(&format!(
         "{}, dt {:.3e} s (stability limit {:.3e} s)",
         grid_note(surf.grid, stepper.membrane().volume(&surf.x)),
@@ -155,9 +191,8 @@ pub(super) fn run_mechanics(
         } else {
             Goal::Residual(tolerance)
         };
-        run_reporting(sim, obs, phase, goal)
+        run_reporting(sim, obs, phase, goal, &session)?
     };
-    let c = Conclusion::new(&resolved, out, start, Phase::Mechanics);
     c.conclude(surf, &model, outcome, Sections::default())
 }
 
@@ -192,6 +227,8 @@ pub(super) fn run_frozen(
     scn: &Scenario,
     out: &Path,
     obs: &mut dyn Observer,
+    opts: &super::RunOptions,
+    resume: Option<State>,
 ) -> Result<RunOutcome, RunError> {
     let start = Instant::now();
     let resolved = scn.resolved()?;
@@ -205,8 +242,12 @@ pub(super) fn run_frozen(
     let surf = resolved.reference_surface()?;
     let tissue = resolved.tissue(&surf, &surf.x)?;
     let probes = resolved.probe_nodes(&surf)?;
-    write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes())?;
     let g = surf.grid;
+    let session = Session::new(&resolved, out, g, opts, resume);
+    let c = Conclusion::new(&resolved, out, start, Phase::Frozen);
+    if let Err(e) = write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes()) {
+        return Err(c.fail(g, e.to_string(), Some(Box::new(e))));
+    }
     obs.note(&format!(
         "grid {} × {} ({} nodes per layer), reaction step {} ms",
         g.n1,
@@ -227,10 +268,9 @@ pub(super) fn run_frozen(
             Stopped::complete()
         });
         add_writers(&mut sim, &resolved, &surf, out, &probes);
-        run_reporting(sim, obs, "electrical", Goal::Time(t_end_s))
+        run_reporting(sim, obs, "electrical", Goal::Time(t_end_s), &session)?
     };
     let electro = electro_summary(model.tissue(), &probes, &surf);
-    let c = Conclusion::new(&resolved, out, start, Phase::Frozen);
     c.conclude(surf, &model, outcome, Sections::of(Some(electro), None))
 }
 
@@ -268,6 +308,11 @@ pub enum NotInflated {
         /// Where and why.
         message: String,
     },
+    /// It was interrupted (summary: interrupted; no checkpoint, a resume starts again).
+    Interrupted {
+        /// Why.
+        reason: String,
+    },
 }
 
 /// Relax a membrane to static equilibrium on the time loop: the residual is checked every 10
@@ -281,6 +326,19 @@ pub fn relax(
     obs: &mut dyn Observer,
     phase: &'static str,
 ) -> Result<MechanicsModel, crate::simulation::Failure<MechanicsError>> {
+    relax_until(stepper, reference, tolerance, max_steps, obs, phase, None).map(|r| r.0)
+}
+
+/// [`relax`], ended early (and the status saying so) when `interrupt` is raised.
+fn relax_until(
+    stepper: MembraneStepper,
+    reference: Vec<crate::vec3::V3>,
+    tolerance: f64,
+    max_steps: u64,
+    obs: &mut dyn Observer,
+    phase: &'static str,
+    interrupt: Option<&Interrupt>,
+) -> Result<(MechanicsModel, Stopped), crate::simulation::Failure<MechanicsError>> {
     let ramp = stepper.membrane().pressure.ramp;
     let mut sim = Simulation::new(MechanicsModel::new(stepper, reference));
     sim.stop_at(Limit::Steps(max_steps), move |m: &MechanicsModel| {
@@ -290,10 +348,16 @@ pub fn relax(
         ))
     })
     .add_callback(Schedule::every_steps(10), Equilibrium { tolerance, ramp });
-    let (model, outcome) = run_reporting(sim, obs, phase, Goal::Residual(tolerance));
+    let (model, outcome) = run_plain(sim, obs, phase, Goal::Residual(tolerance), interrupt);
     match outcome.failure {
         Some(f) => Err(f),
-        None => Ok(model),
+        None => Ok((
+            model,
+            Stopped {
+                status: outcome.status,
+                reason: outcome.reason,
+            },
+        )),
     }
 }
 
@@ -303,8 +367,19 @@ pub fn relax(
 pub fn inflate(
     scn: &Scenario,
     surf: &ReferenceSurface,
+    stepper: MembraneStepper,
+    obs: &mut dyn Observer,
+) -> Result<Inflated, NotInflated> {
+    inflate_until(scn, surf, stepper, obs, None)
+}
+
+/// [`inflate`], ended early when `interrupt` is raised.
+fn inflate_until(
+    scn: &Scenario,
+    surf: &ReferenceSurface,
     mut stepper: MembraneStepper,
     obs: &mut dyn Observer,
+    interrupt: Option<&Interrupt>,
 ) -> Result<Inflated, NotInflated> {
     let p = &scn.pressure;
     if p.law == PressureKind::Adiabatic && p.v0_ml.is_none() {
@@ -324,13 +399,14 @@ pub fn inflate(
     ));
     let start = Instant::now();
     let (tolerance, max_steps) = (scn.time.tolerance, scn.time.max_steps);
-    let model = relax(
+    let (model, stopped) = relax_until(
         stepper,
         surf.x.clone(),
         tolerance,
         max_steps,
         obs,
         "inflation",
+        interrupt,
     )
     .map_err(|f| NotInflated::Failed {
         message: describe(
@@ -342,6 +418,14 @@ pub fn inflate(
             },
         ),
     })?;
+    if stopped.status == Status::Interrupted {
+        return Err(NotInflated::Interrupted {
+            reason: format!(
+                "{} during the inflation (no checkpoint yet: run the scenario again)",
+                stopped.reason.unwrap_or_else(|| "interrupted".into())
+            ),
+        });
+    }
     let (steps, residual) = (model.steps(), model.stepper().residual());
     if residual.is_nan() || residual >= tolerance {
         return Err(NotInflated::Unconverged {
@@ -439,7 +523,9 @@ pub fn setup_coupled(
             summary_written: false,
             source: None,
         },
-        NotInflated::Unconverged { reason, .. } => RunError::Incomplete(reason),
+        NotInflated::Unconverged { reason, .. } | NotInflated::Interrupted { reason } => {
+            RunError::Incomplete(reason)
+        }
     })?;
     let em = couple(&resolved, &surf, inflated)?;
     Ok((resolved, surf, em))
@@ -521,39 +607,89 @@ fn traces_figure(out: &Path) -> crate::writers::TracesFigure {
     }
 }
 
-/// Paper §5.2: the inflation, then the coupled model for `time.t_end_s`.
+/// The inflated state a checkpoint carries (the coupled model is built on it).
+fn carry_inflated(inflated: &Inflated) -> State {
+    let mut s = State::new();
+    inflated.stepper.save_state("inflated", &mut s);
+    s.put_u64("run.inflation_steps", &[inflated.steps]);
+    s.put_f64(
+        "run.inflation",
+        &[inflated.residual, inflated.volume, inflated.pressure],
+    );
+    s
+}
+
+/// The inflated state of a resumed coupled run, from its checkpoint (`stepper`: the
+/// scenario's stepper at rest).
+fn restore_inflated(
+    surf: &ReferenceSurface,
+    mut stepper: MembraneStepper,
+    s: &State,
+) -> Result<Inflated, crate::state::StateError> {
+    stepper.restore_state("inflated", s)?;
+    let steps = s.u64s_exact("run.inflation_steps", 1)?[0];
+    let f = s.f64s_exact("run.inflation", 3)?;
+    let fields = mechanics_fields(&stepper.node_fields(), &surf.x, stepper.positions());
+    Ok(Inflated {
+        stepper,
+        steps,
+        residual: f[0],
+        volume: f[1],
+        pressure: f[2],
+        fields,
+    })
+}
+
+/// Paper §5.2: the inflation, then the coupled model for `time.t_end_s`. A resumed run
+/// takes the inflated state from its checkpoint.
 pub(super) fn run_electromechanical(
     scn: &Scenario,
     out: &Path,
     obs: &mut dyn Observer,
+    opts: &super::RunOptions,
+    resume: Option<State>,
 ) -> Result<RunOutcome, RunError> {
     let start = Instant::now();
-    let resolved0 = scn.resolved()?;
-    write_atomic(&out.join("scenario.toml"), resolved0.to_toml().as_bytes())?;
     let (resolved, surf, stepper) = super::setup(scn)?;
     // Bad electrical input is reported before any work.
     let _ = resolved.tissue(&surf, &surf.x)?;
     let probes = resolved.probe_nodes(&surf)?;
     let c = Conclusion::new(&resolved, out, start, Phase::Coupled);
     let g = surf.grid;
-    let inflated = match inflate(&resolved, &surf, stepper, obs) {
-        Ok(i) => i,
-        Err(NotInflated::Failed { message }) => return Err(c.fail(g, message, None)),
-        Err(NotInflated::Unconverged {
-            steps,
-            residual,
-            reason,
-        }) => {
-            c.before_loop(g, Status::Incomplete, &reason, steps, residual);
-            return Err(RunError::Incomplete(reason));
-        }
+    let mut session = Session::new(&resolved, out, g, opts, resume);
+    let started = write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes())
+        .and_then(|()| session.running(0.0, 0));
+    if let Err(e) = started {
+        return Err(c.fail(g, e.to_string(), Some(Box::new(e))));
+    }
+    let resumed = session.resumed().is_some();
+    let inflated = match session.resumed() {
+        Some(st) => restore_inflated(&surf, stepper, st).map_err(super::session::misfit)?,
+        None => match inflate_until(&resolved, &surf, stepper, obs, session.interrupt()) {
+            Ok(i) => i,
+            Err(NotInflated::Failed { message }) => return Err(c.fail(g, message, None)),
+            Err(NotInflated::Unconverged {
+                steps,
+                residual,
+                reason,
+            }) => {
+                c.before_loop(g, Status::Incomplete, &reason, steps, residual);
+                return Err(RunError::Incomplete(reason));
+            }
+            Err(NotInflated::Interrupted { reason }) => {
+                c.before_loop(g, Status::Interrupted, &reason, 0, f64::NAN);
+                return Err(RunError::Interrupted(reason));
+            }
+        },
     };
+    session.carry(carry_inflated(&inflated));
     let (inflation_steps, inflation_residual) = (inflated.steps, inflated.residual);
     let (inflated_volume, inflated_pressure) = (inflated.volume, inflated.pressure);
     let o = &resolved.output;
-    let written = write_inflated(out, o, &surf, &inflated);
-    if let Err(e) = written {
-        return Err(c.fail(g, e.to_string(), Some(Box::new(e))));
+    if !resumed {
+        if let Err(e) = write_inflated(out, o, &surf, &inflated) {
+            return Err(c.fail(g, e.to_string(), Some(Box::new(e))));
+        }
     }
     let em = match couple(&resolved, &surf, inflated) {
         Ok(em) => em,
@@ -633,7 +769,7 @@ pub(super) fn run_electromechanical(
             Schedule::at_ms(o.maps_at_s.iter().map(|s| s * units::SECOND)),
             maps,
         );
-        run_reporting(sim, obs, "coupled", Goal::Time(t_end_s))
+        run_reporting(sim, obs, "coupled", Goal::Time(t_end_s), &session)?
     };
     let (budget, energy_change, energy_balance_residual) = em.energy_balance();
     let envelope = regions.envelope().regions.clone();

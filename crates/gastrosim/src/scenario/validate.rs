@@ -68,6 +68,11 @@ impl Scenario {
             self.output.animation_every_s,
             0.0,
         )?;
+        finite_gt(
+            "output.checkpoint_every_s",
+            self.output.checkpoint_every_s,
+            0.0,
+        )?;
         if t.max_steps == 0 {
             return Err(invalid("time.max_steps", 0, "must be ≥ 1".into()));
         }

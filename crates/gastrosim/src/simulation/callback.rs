@@ -1,6 +1,7 @@
 //! The contract of a callback or output writer on the time loop.
 
 use super::{CallbackError, Status, Stopped};
+use crate::state::{State, StateError};
 
 /// What a callback's start and due hooks return: go on or stop, or why it failed.
 pub type Next = Result<Control, CallbackError>;
@@ -61,6 +62,20 @@ pub trait Callback<M: ?Sized> {
     fn finalize(&mut self, _model: &mut M, _clock: &Clock, _end: &End) -> Done {
         Ok(())
     }
+    /// Instead of [`Self::initialize`], when the run continues from a checkpoint: the
+    /// callback's state has been restored ([`Self::restore_state`]) and the state it saw at
+    /// the checkpoint is the model's. Writes nothing by default.
+    fn resume(&mut self, _model: &mut M, _clock: &Clock) -> Next {
+        Ok(Control::Continue)
+    }
+    /// Write what the callback has accumulated (a writer's table, its frame count) under
+    /// `prefix` into `out`, for a checkpoint. A callback whose output depends only on the
+    /// model at the time it acts keeps the default (nothing).
+    fn save_state(&self, _prefix: &str, _out: &mut State) {}
+    /// Read back what [`Self::save_state`] wrote.
+    fn restore_state(&mut self, _prefix: &str, _s: &State) -> Result<(), StateError> {
+        Ok(())
+    }
 }
 
 /// A borrowed callback is a callback: the caller keeps it and reads its results after the
@@ -74,6 +89,15 @@ impl<M: ?Sized, C: Callback<M> + ?Sized> Callback<M> for &mut C {
     }
     fn finalize(&mut self, model: &mut M, clock: &Clock, end: &End) -> Done {
         (**self).finalize(model, clock, end)
+    }
+    fn resume(&mut self, model: &mut M, clock: &Clock) -> Next {
+        (**self).resume(model, clock)
+    }
+    fn save_state(&self, prefix: &str, out: &mut State) {
+        (**self).save_state(prefix, out)
+    }
+    fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
+        (**self).restore_state(prefix, s)
     }
 }
 

@@ -11,21 +11,31 @@
 //!     non-finite check (on its schedule)          — a non-finite value ends the run (failed)
 //!     every callback whose schedule is due, in the order they were added
 //!                                                 — a callback may end the run (e.g. at equilibrium)
-//! model.finish(); finalize every callback with the outcome
+//!     the checkpoint (on its schedule)            — a snapshot of the model, the schedules
+//!                                                   and every callback, handed to its sink
+//! an interrupt (checked before every step) ends the run (interrupted)
+//! the checkpoint of a run that did not fail; model.finish(); finalize every callback
 //! ```
 //!
 //! Progress, probes, frames, maps, figures and the equilibrium test are callbacks; the
 //! non-finite check is on by default (every step). The loop never writes a file itself.
+//! [`Simulation::resume`] continues from a snapshot: the model, the schedules and the
+//! callbacks' states are restored and the callbacks' `resume` hooks run instead of their
+//! `initialize` hooks, so that the resumed run writes bitwise what the uninterrupted one
+//! writes.
 
 mod callback;
+mod interrupt;
 mod progress;
 pub mod schedule;
 
 pub use callback::{Callback, Clock, Control, Done, End, FnCallback, Next};
+pub use interrupt::{signal_name, Interrupt};
 pub use progress::{Goal, Observer, Progress, ProgressReporter, Silent};
 pub use schedule::Schedule;
 
 use crate::model::{Model, NonFinite};
+use crate::state::{State, StateError};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -39,6 +49,25 @@ pub enum Status {
     Incomplete,
     /// Stopped by an error.
     Failed,
+    /// Stopped on request (a signal) at a step boundary; a checkpoint was written where the
+    /// run asked for one, and it can be resumed.
+    Interrupted,
+    /// Still running (only in the `summary.json` of a run in progress, or of one that was
+    /// killed).
+    Running,
+}
+
+impl Status {
+    /// The name used in `summary.json` and messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Complete => "complete",
+            Status::Incomplete => "incomplete",
+            Status::Failed => "failed",
+            Status::Interrupted => "interrupted",
+            Status::Running => "running",
+        }
+    }
 }
 
 /// What ended a failed run.
@@ -142,6 +171,9 @@ struct Scheduled<'a, M> {
     callback: Box<dyn Callback<M> + 'a>,
 }
 
+/// Where the loop's snapshots go (a checkpoint file).
+pub type CheckpointSink<'a> = Box<dyn FnMut(&State, &Clock) -> Result<(), CallbackError> + 'a>;
+
 /// A model, its stop rules and its callbacks.
 pub struct Simulation<'a, M: Model> {
     model: M,
@@ -151,6 +183,8 @@ pub struct Simulation<'a, M: Model> {
     t_stop: f64,
     start: Option<Instant>,
     ended: Option<Outcome<M::Error>>,
+    interrupt: Option<Interrupt>,
+    checkpoint: Option<(Schedule, CheckpointSink<'a>)>,
 }
 
 impl<'a, M: Model> Simulation<'a, M> {
@@ -165,7 +199,73 @@ impl<'a, M: Model> Simulation<'a, M> {
             t_stop: f64::INFINITY,
             start: None,
             ended: None,
+            interrupt: None,
+            checkpoint: None,
         }
+    }
+
+    /// End the run (status [`Status::Interrupted`]) at the first step boundary after
+    /// `interrupt` is raised.
+    pub fn interrupt_on(&mut self, interrupt: Interrupt) -> &mut Self {
+        self.interrupt = Some(interrupt);
+        self
+    }
+
+    /// Hand a snapshot of the whole loop ([`Self::snapshot`]) to `sink` on `schedule`
+    /// (after the callbacks of the step), and at the end of a run that did not fail (before
+    /// the final hooks, so that a resumed run continues as if it had never stopped).
+    pub fn checkpoint_on(
+        &mut self,
+        schedule: Schedule,
+        sink: impl FnMut(&State, &Clock) -> Result<(), CallbackError> + 'a,
+    ) -> &mut Self {
+        self.checkpoint = Some((schedule, Box::new(sink)));
+        self
+    }
+
+    /// The state of the whole loop: the model's, every schedule's and every callback's.
+    pub fn snapshot(&self) -> State {
+        let mut s = self.model.save_state();
+        for (i, c) in self.callbacks.iter().enumerate() {
+            let p = format!("loop.{i}");
+            c.schedule.save_state(&format!("{p}.schedule"), &mut s);
+            c.callback.save_state(&p, &mut s);
+        }
+        if let Some((sched, _)) = &self.checkpoint {
+            sched.save_state("loop.checkpoint", &mut s);
+        }
+        s
+    }
+
+    /// Continue from a snapshot of a loop built the same way (same model, callbacks in the
+    /// same order): restores everything [`Self::snapshot`] wrote and runs the callbacks'
+    /// `resume` hooks instead of their `initialize` hooks. Before the first step only.
+    pub fn resume(&mut self, s: &State) -> Result<(), StateError> {
+        assert!(self.start.is_none(), "resume before the first step");
+        self.model.restore_state(s)?;
+        for (i, c) in self.callbacks.iter_mut().enumerate() {
+            let p = format!("loop.{i}");
+            c.schedule.restore_state(&format!("{p}.schedule"), s)?;
+            c.callback.restore_state(&p, s)?;
+        }
+        if let Some((sched, _)) = &mut self.checkpoint {
+            sched.restore_state("loop.checkpoint", s)?;
+        }
+        self.start = Some(Instant::now());
+        let clock = self.clock();
+        for c in &mut self.callbacks {
+            let r = c.callback.resume(&mut self.model, &clock);
+            let end = match r {
+                Ok(Control::Continue) => None,
+                Ok(Control::Stop(st)) => Some((st, None)),
+                Err(e) => Some((failed(), Some(Failure::Callback(e)))),
+            };
+            if let Some((st, f)) = end {
+                self.end(st, f);
+                break;
+            }
+        }
+        Ok(())
     }
 
     /// Stop when `limit` is met; `verdict` says with which status (e.g. the end time of a
@@ -252,6 +352,19 @@ impl<'a, M: Model> Simulation<'a, M> {
         if let Some(s) = self.stop_rule(&self.clock()) {
             return Some((s, None));
         }
+        if let Some(sig) = self.interrupt.as_ref().and_then(Interrupt::raised) {
+            return Some((
+                Stopped {
+                    status: Status::Interrupted,
+                    reason: Some(format!(
+                        "interrupted by {} at t = {:.6} s",
+                        signal_name(sig),
+                        crate::units::to_seconds(self.model.time())
+                    )),
+                },
+                None,
+            ));
+        }
         if let Err(e) = self.model.advance(self.t_stop) {
             return Some((failed(), Some(Failure::Model(e))));
         }
@@ -277,11 +390,34 @@ impl<'a, M: Model> Simulation<'a, M> {
                 Err(e) => return Some((failed(), Some(Failure::Callback(e)))),
             }
         }
+        let mut due = false;
+        if let Some((sched, _)) = &mut self.checkpoint {
+            sched.poll(&clock, |_| due = true);
+        }
+        if due {
+            if let Err(e) = self.write_checkpoint(&clock) {
+                return Some((failed(), Some(Failure::Callback(e))));
+            }
+        }
         None
+    }
+
+    fn write_checkpoint(&mut self, clock: &Clock) -> Result<(), CallbackError> {
+        let snap = self.snapshot();
+        match &mut self.checkpoint {
+            Some((_, sink)) => sink(&snap, clock),
+            None => Ok(()),
+        }
     }
 
     /// Finish the model and the callbacks and record the outcome.
     fn end(&mut self, stopped: Stopped, mut failure: Option<Failure<M::Error>>) {
+        if failure.is_none() && stopped.status != Status::Failed && self.checkpoint.is_some() {
+            let clock = self.clock();
+            if let Err(e) = self.write_checkpoint(&clock) {
+                failure = Some(Failure::Callback(e));
+            }
+        }
         self.model.finish();
         let clock = self.clock();
         let mut end = End {

@@ -114,6 +114,41 @@ impl Schedule {
     }
 }
 
+impl Schedule {
+    /// Write where the schedule is (its next time or index) into `out` under `name`. A wall
+    /// interval restarts with the resumed loop's wall clock and writes nothing.
+    pub fn save_state(&self, name: &str, out: &mut crate::state::State) {
+        match self {
+            Schedule::TimeInterval { next, .. } => out.put_f64(name, &[*next]),
+            Schedule::Times { next, .. } => out.put_u64(name, &[*next as u64]),
+            Schedule::StepInterval { .. } | Schedule::WallInterval { .. } | Schedule::Never => {}
+        }
+    }
+
+    /// Read back what [`Self::save_state`] wrote.
+    pub fn restore_state(
+        &mut self,
+        name: &str,
+        s: &crate::state::State,
+    ) -> Result<(), crate::state::StateError> {
+        match self {
+            Schedule::TimeInterval { next, .. } => *next = s.f64s_exact(name, 1)?[0],
+            Schedule::Times { next, at } => {
+                let n = s.u64s_exact(name, 1)?[0];
+                if n as usize > at.len() {
+                    return Err(crate::state::StateError::Code {
+                        name: name.into(),
+                        code: n,
+                    });
+                }
+                *next = n as usize;
+            }
+            Schedule::StepInterval { .. } | Schedule::WallInterval { .. } | Schedule::Never => {}
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

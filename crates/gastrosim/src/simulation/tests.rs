@@ -353,3 +353,114 @@ fn a_closure_is_a_callback_and_a_restored_model_continues_bitwise() {
     assert_eq!(rest.model().y.to_bits(), full.model().y.to_bits());
     assert_eq!(rest.model().steps, 10);
 }
+
+/// A callback with state: the sum of `y` at its actuations.
+struct Sum {
+    total: f64,
+    calls: u64,
+}
+
+impl Callback<Decay> for Sum {
+    fn call(&mut self, m: &mut Decay, _c: &Clock, _at: f64) -> Next {
+        self.total += m.y;
+        self.calls += 1;
+        Ok(Control::Continue)
+    }
+    fn save_state(&self, prefix: &str, out: &mut State) {
+        out.put_f64(&format!("{prefix}.total"), &[self.total]);
+        out.put_u64(&format!("{prefix}.calls"), &[self.calls]);
+    }
+    fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
+        self.total = s.f64s_exact(&format!("{prefix}.total"), 1)?[0];
+        self.calls = s.u64s_exact(&format!("{prefix}.calls"), 1)?[0];
+        Ok(())
+    }
+}
+
+#[test]
+fn an_interrupt_ends_the_run_at_a_step_boundary_and_the_checkpoint_resumes_it_bitwise() {
+    // The straight run: t = 0 … 5 ms in 0.25 ms steps, a stateful callback every 0.5 ms.
+    let straight = |interrupt_at: Option<u64>| {
+        let checkpoints = Rc::new(RefCell::new(Vec::<(u64, State)>::new()));
+        let interrupt = Interrupt::new();
+        let mut sum = Sum {
+            total: 0.0,
+            calls: 0,
+        };
+        let (steps, status) = {
+            let mut sim = Simulation::new(Decay::new(0.25));
+            sim.stop_at(Limit::Time(5.0), |_: &Decay| Stopped::complete());
+            sim.add_callback(Schedule::every_ms(0.5), &mut sum);
+            let i = interrupt.clone();
+            sim.add_callback(
+                Schedule::every_steps(1),
+                FnCallback(move |m: &mut Decay, _c: &Clock, _at: f64| {
+                    if Some(m.steps) == interrupt_at {
+                        i.raise(15);
+                    }
+                    Ok(Control::Continue)
+                }),
+            );
+            sim.interrupt_on(interrupt.clone());
+            let ck = checkpoints.clone();
+            sim.checkpoint_on(Schedule::every_ms(1.0), move |s: &State, c: &Clock| {
+                ck.borrow_mut().push((c.steps, s.clone()));
+                Ok(())
+            });
+            let o = sim.run();
+            let status = (o.status, o.reason.clone());
+            (sim.model().steps, status)
+        };
+        let cks = checkpoints.borrow().clone();
+        (steps, status, sum.total, sum.calls, cks)
+    };
+    let (n, (status, _), total, calls, cks) = straight(None);
+    assert_eq!((n, status), (20, Status::Complete));
+    // Every 1 ms (4 steps) and at the end.
+    let at: Vec<u64> = cks.iter().map(|c| c.0).collect();
+    assert_eq!(at, vec![4, 8, 12, 16, 20, 20]);
+
+    // Interrupted after step 7: the run ends there, interrupted, with a checkpoint.
+    let (n7, (status, reason), _, _, cks7) = straight(Some(7));
+    assert_eq!((n7, status), (7, Status::Interrupted));
+    assert!(reason.unwrap().contains("SIGTERM"));
+    let (last_steps, last) = cks7.last().cloned().unwrap();
+    assert_eq!(last_steps, 7);
+
+    // Resumed from that checkpoint: the same end, bit for bit, callback state included.
+    let mut sum = Sum {
+        total: f64::NAN,
+        calls: 99,
+    };
+    let mut journal = Vec::new();
+    let model = {
+        let mut sim = Simulation::new(Decay::new(0.25));
+        sim.stop_at(Limit::Time(5.0), |_: &Decay| Stopped::complete());
+        sim.add_callback(Schedule::every_ms(0.5), &mut sum);
+        sim.add_callback(
+            Schedule::every_steps(1),
+            FnCallback(|_m: &mut Decay, _c: &Clock, _at: f64| Ok(Control::Continue)),
+        );
+        sim.checkpoint_on(Schedule::every_ms(1.0), |_s: &State, c: &Clock| {
+            journal.push(c.steps);
+            Ok(())
+        });
+        sim.resume(&last).unwrap();
+        assert_eq!(sim.run().status, Status::Complete);
+        sim.into_model()
+    };
+    assert_eq!(model.steps, 20);
+    assert_eq!(model.y.to_bits(), model.exact().to_bits());
+    assert_eq!((sum.total.to_bits(), sum.calls), (total.to_bits(), calls));
+    // The resumed checkpoint schedule goes on where it was (8, 12, …), not from the start.
+    assert_eq!(journal, vec![8, 12, 16, 20, 20]);
+
+    // A snapshot of another loop does not fit.
+    let mut fresh = Sum {
+        total: 0.0,
+        calls: 0,
+    };
+    let mut other = Simulation::new(Decay::new(0.25));
+    other.add_callback(Schedule::at_ms([1.0]), &mut fresh);
+    assert!(other.resume(&last).is_err());
+}

@@ -171,4 +171,33 @@ impl<M: Model> Callback<M> for AnimationWriter<'_> {
     fn finalize(&mut self, _model: &mut M, _clock: &Clock, _end: &End) -> Done {
         Ok(self.write()?)
     }
+    fn save_state(&self, prefix: &str, out: &mut crate::state::State) {
+        out.put_f64(&format!("{prefix}.animation_t"), &self.t);
+        for (_, name, frames) in &self.fields {
+            let lens: Vec<u64> = frames.iter().map(|f| f.len() as u64).collect();
+            out.put_u64(&format!("{prefix}.animation.{name}.lengths"), &lens);
+            let v: Vec<f64> = frames.iter().flatten().copied().collect();
+            out.put_f64(&format!("{prefix}.animation.{name}"), &v);
+        }
+    }
+    fn restore_state(
+        &mut self,
+        prefix: &str,
+        s: &crate::state::State,
+    ) -> Result<(), crate::state::StateError> {
+        self.t = s.f64s(&format!("{prefix}.animation_t"))?.to_vec();
+        for (_, name, frames) in &mut self.fields {
+            let key = format!("{prefix}.animation.{name}.lengths");
+            let lens = s.u64s_exact(&key, self.t.len())?;
+            let total: u64 = lens.iter().sum();
+            let v = s.f64s_exact(&format!("{prefix}.animation.{name}"), total as usize)?;
+            frames.clear();
+            let mut at = 0;
+            for &n in lens {
+                frames.push(v[at..at + n as usize].to_vec());
+                at += n as usize;
+            }
+        }
+        Ok(())
+    }
 }

@@ -5,6 +5,7 @@ use crate::model::{FrameArray, Model};
 use crate::output::vtk::{self, NamedArray, PointArray, PvdCollection};
 use crate::output::OutputError;
 use crate::simulation::{Callback, Clock, Control, Done, End, Next};
+use crate::state::{State, StateError};
 use crate::units;
 use std::path::{Path, PathBuf};
 
@@ -87,6 +88,39 @@ impl<M: Model> Callback<M> for FrameWriter<'_> {
         if end.sound() && self.pvd.entries().last().map(|e| e.0) != Some(t_s) {
             self.write(model, clock.t)?;
         }
+        Ok(())
+    }
+    fn save_state(&self, prefix: &str, out: &mut State) {
+        let e = self.pvd.entries();
+        out.put_f64(
+            &format!("{prefix}.frame_times"),
+            &e.iter().map(|e| e.0).collect::<Vec<_>>(),
+        );
+        let names: Vec<&str> = e.iter().map(|e| e.1.as_str()).collect();
+        out.put_text(&format!("{prefix}.frame_files"), &names.join("\n"));
+    }
+    fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
+        let t = s.f64s(&format!("{prefix}.frame_times"))?;
+        let files = s.text(&format!("{prefix}.frame_files"))?;
+        let files: Vec<&str> = if t.is_empty() {
+            Vec::new()
+        } else {
+            files.split('\n').collect()
+        };
+        if files.len() != t.len() {
+            return Err(StateError::Length {
+                name: format!("{prefix}.frame_files"),
+                expected: t.len(),
+                got: files.len(),
+            });
+        }
+        self.count = t.len();
+        self.pvd.set_entries(
+            t.iter()
+                .zip(files)
+                .map(|(&t, f)| (t, f.to_string()))
+                .collect(),
+        );
         Ok(())
     }
 }

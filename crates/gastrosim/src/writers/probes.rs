@@ -3,6 +3,7 @@
 use crate::model::{Model, Quantity};
 use crate::output::{write_atomic, OutputError};
 use crate::simulation::{Callback, Clock, Control, Done, End, Next, Schedule};
+use crate::state::{State, StateError};
 use crate::units;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -183,5 +184,40 @@ impl<M: Model> Callback<M> for ProbeWriter {
         self.write()?;
         self.write_figure()?;
         Ok(())
+    }
+    fn resume(&mut self, model: &mut M, _clock: &Clock) -> Next {
+        if !self.table.t.is_empty() && self.table.quantities.is_empty() {
+            self.table.quantities = model.probe_quantities();
+        }
+        Ok(Control::Continue)
+    }
+    fn save_state(&self, prefix: &str, out: &mut State) {
+        out.put_f64(&format!("{prefix}.probe_t"), &self.table.t);
+        let rows: Vec<f64> = self.table.rows.iter().flatten().copied().collect();
+        out.put_f64(&format!("{prefix}.probe_rows"), &rows);
+        self.flush.save_state(&format!("{prefix}.flush"), out);
+    }
+    fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
+        let t = s.f64s(&format!("{prefix}.probe_t"))?.to_vec();
+        let rows = s.f64s(&format!("{prefix}.probe_rows"))?;
+        let per = if t.is_empty() {
+            0
+        } else {
+            rows.len() / t.len()
+        };
+        if per * t.len() != rows.len() {
+            return Err(StateError::Length {
+                name: format!("{prefix}.probe_rows"),
+                expected: per * t.len(),
+                got: rows.len(),
+            });
+        }
+        self.table.rows = if per == 0 {
+            vec![Vec::new(); t.len()]
+        } else {
+            rows.chunks(per).map(<[f64]>::to_vec).collect()
+        };
+        self.table.t = t;
+        self.flush.restore_state(&format!("{prefix}.flush"), s)
     }
 }

@@ -6,6 +6,7 @@ use crate::model::Model;
 use crate::output::tables::{Envelope, FieldTables};
 use crate::output::write_atomic;
 use crate::simulation::{Callback, Clock, Control, Done, End, Next};
+use crate::state::{opt_to_f64, State, StateError};
 use crate::units;
 use std::path::{Path, PathBuf};
 
@@ -60,5 +61,16 @@ impl<M: Model> Callback<M> for RegionsWriter<'_> {
             self.emit(model, clock.t)?;
         }
         Ok(())
+    }
+    fn save_state(&self, prefix: &str, out: &mut State) {
+        out.put_text(&format!("{prefix}.table"), &self.text);
+        out.put_f64(&format!("{prefix}.last_t"), &[opt_to_f64(self.last_t)]);
+        self.envelope.save_state(&format!("{prefix}.envelope"), out);
+    }
+    fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
+        self.text = s.text(&format!("{prefix}.table"))?.to_string();
+        self.last_t = crate::state::f64_to_opt(s.f64s_exact(&format!("{prefix}.last_t"), 1)?[0]);
+        self.envelope
+            .restore_state(&format!("{prefix}.envelope"), s)
     }
 }

@@ -268,6 +268,11 @@ pub struct OutputSpec {
     pub figures: bool,
     /// Electromechanical runs: interval between the frames of `figures/animation.gif` (s).
     pub animation_every_s: f64,
+    /// Write `checkpoint.gsck` (the whole state of the run, for `gastrosim run --resume`)
+    /// every `checkpoint_every_s`, on an interrupt and at the end.
+    pub checkpoint: bool,
+    /// Interval between checkpoints (s of simulated time).
+    pub checkpoint_every_s: f64,
 }
 
 impl Default for OutputSpec {
@@ -280,6 +285,8 @@ impl Default for OutputSpec {
             probe_every_ms: 1.0,
             figures: true,
             animation_every_s: 0.04,
+            checkpoint: true,
+            checkpoint_every_s: 1.0,
         }
     }
 }
