@@ -50,6 +50,10 @@ enum Cmd {
         /// scenario it holds; the outputs are bitwise those of an uninterrupted run.
         #[arg(long, value_name = "DIR", conflicts_with_all = ["file", "scenario", "set", "out"])]
         resume: Option<PathBuf>,
+        /// Refuse a run whose estimated memory exceeds this many GB (default: 80 % of the
+        /// machine's memory).
+        #[arg(long, value_name = "GB")]
+        max_memory_gb: Option<f64>,
     },
     /// Validate a scenario file without running it and print the resolved scenario.
     Check {
@@ -284,10 +288,20 @@ fn run_cmd(
     out: PathBuf,
     set: Vec<String>,
     resume: Option<PathBuf>,
+    max_memory_gb: Option<f64>,
 ) -> Result<(), Failure> {
+    if let Some(g) = max_memory_gb {
+        if !(g.is_finite() && g > 0.0) {
+            return Err(Failure {
+                code: 2,
+                msg: format!("--max-memory-gb = {g}: must be finite and > 0"),
+            });
+        }
+    }
     let interrupt = gastrosim::simulation::Interrupt::new();
     let opts = gastrosim::run::RunOptions {
         interrupt: Some(interrupt.clone()),
+        max_memory_bytes: max_memory_gb.map(|g| g * 1e9),
     };
     let mut obs = Bar::new();
     let res = match &resume {
@@ -809,6 +823,7 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
         out: PathBuf::from("results"),
         set: vec![],
         resume: None,
+        max_memory_gb: None,
     }) {
         Cmd::Run {
             file,
@@ -816,7 +831,8 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
             out,
             set,
             resume,
-        } => run_cmd(file, scenario, out, set, resume),
+            max_memory_gb,
+        } => run_cmd(file, scenario, out, set, resume, max_memory_gb),
         Cmd::Check {
             file,
             scenario,
@@ -846,6 +862,7 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
                 let names: Vec<&str> = layers.iter().map(|l| l.name()).collect();
                 line += &format!(", layers {} (reaction step {dt} ms)", names.join(", "));
             }
+            line += &format!(", memory ≈ {:.2} GB", c.memory.total() / 1e9);
             println!("{line}");
             Ok(())
         }),

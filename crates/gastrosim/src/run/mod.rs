@@ -12,12 +12,14 @@
 
 mod cell;
 mod conclusion;
+mod memory;
 mod messages;
 mod phases;
 mod session;
 
 pub use crate::simulation::{Observer, Progress, Silent, Status};
 pub use cell::run_cell;
+pub use memory::{check_memory, default_limit, estimate_memory, machine_memory, MemoryEstimate};
 pub use phases::{inflate, relax, setup_coupled, Inflated, NotInflated};
 pub use session::{read_checkpoint, RunOptions, CHECKPOINT_FILE};
 
@@ -147,12 +149,15 @@ pub struct Checked {
     pub mechanics: Option<(f64, f64)>,
     /// The reaction step (ms) and the layers, when the scenario has an `[electro]` section.
     pub electro: Option<(f64, Vec<crate::electro::LayerKind>)>,
+    /// The memory the run will need.
+    pub memory: MemoryEstimate,
 }
 
 /// Build everything a run of `scn` builds before its first step (surface, membrane and its
 /// stability limit, tissue, pacemakers, probes), write nothing, and report it: the errors
 /// are those the run would give before it starts.
 pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
+    let memory = check_memory(scn, default_limit())?;
     let resolved = scn.resolved()?;
     let surf = resolved.reference_surface()?;
     resolved.probe_nodes(&surf)?;
@@ -188,6 +193,7 @@ pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
         volume,
         mechanics,
         electro,
+        memory,
     })
 }
 
@@ -205,6 +211,7 @@ pub fn run_with(
     obs: &mut dyn Observer,
     opts: &RunOptions,
 ) -> Result<RunOutcome, RunError> {
+    check_memory(scn, opts.max_memory_bytes.unwrap_or_else(default_limit))?;
     prepare_output_dir(out)?;
     let _lock = OutputLock::acquire(out)?;
     Manifest::read(out).remove_files()?;
@@ -246,6 +253,7 @@ pub fn resume(
     let ck = read_checkpoint(out)?;
     let source = path.display().to_string();
     let scn = Scenario::from_toml(&ck.scenario, Some(&source), &[])?;
+    check_memory(&scn, opts.max_memory_bytes.unwrap_or_else(default_limit))?;
     let result = dispatch(&scn, out, obs, opts, Some(ck.state));
     finish_manifest(out, result)
 }

@@ -21,6 +21,9 @@ pub const CHECKPOINT_FILE: &str = "checkpoint.gsck";
 pub struct RunOptions {
     /// Stop at the next step boundary once raised (status `interrupted`, a checkpoint).
     pub interrupt: Option<Interrupt>,
+    /// Refuse a scenario whose memory estimate exceeds this (bytes); `None`: 80 % of the
+    /// machine's memory ([`super::memory::default_limit`]).
+    pub max_memory_bytes: Option<f64>,
 }
 
 /// One run's guards, shared by its phases.
