@@ -26,8 +26,11 @@ mod build;
 mod builtins;
 mod cell;
 mod error;
+#[cfg(test)]
+mod fuzz;
 mod overrides;
 mod parse;
+pub mod ranges;
 pub mod schema;
 mod validate;
 

@@ -86,6 +86,7 @@ impl Scenario {
         finite_gt("output.probe_every_ms", self.output.probe_every_ms, 0.0)?;
         self.validate_electro()?;
         self.validate_probes()?;
+        super::ranges::check_plausible(self)?;
         let geo = &self.geometry;
         let need = |key: &str, v: Option<f64>| -> Result<f64, ScenarioError> {
             v.ok_or_else(|| {
@@ -142,6 +143,20 @@ impl Scenario {
                     ));
                 }
                 prev = b.upto;
+                if b.name.is_empty() || b.name.contains([',', '"', '\n']) {
+                    return Err(invalid(
+                        &format!("geometry.bands[{k}].name"),
+                        &b.name,
+                        "must be non-empty without commas or quotes".into(),
+                    ));
+                }
+                if let Some(first) = bands[..k].iter().position(|c| c.name == b.name) {
+                    return Err(invalid(
+                        &format!("geometry.bands[{k}].name"),
+                        &b.name,
+                        format!("is already the name of geometry.bands[{first}]; band names must be unique"),
+                    ));
+                }
             }
             if (prev - 1.0).abs() > 1e-12 {
                 return Err(invalid(
