@@ -72,30 +72,99 @@ impl CellScenario {
                 start: 2.0,
             };
         }
-        let mut table: toml::Table = toml::Value::try_from(&base)
+        let table: toml::Table = toml::Value::try_from(&base)
             .ok()
             .and_then(|v| v.as_table().cloned())
             .unwrap_or_default();
+        let mut all = table.clone();
         for o in overrides {
-            apply_override(&mut table, o)?;
+            if o.split('=').next().map(str::trim) == Some("model") {
+                return Err(ScenarioError::Override {
+                    arg: o.clone(),
+                    why: format!(
+                        "the model is chosen by --model (here {}); use --model instead",
+                        toml::Value::try_from(model)
+                            .ok()
+                            .and_then(|v| v.as_str().map(str::to_string))
+                            .unwrap_or_default()
+                    ),
+                });
+            }
+            apply_override(&mut all, o)?;
+            // Each override alone on the defaults, so that a type error names its --set.
+            let mut one = table.clone();
+            apply_override(&mut one, o)?;
+            if let Err(e) = toml::Value::Table(one).try_into::<CellScenario>() {
+                return Err(ScenarioError::Override {
+                    arg: o.clone(),
+                    why: e.message().replace('\n', " "),
+                });
+            }
         }
-        let text = toml::to_string(&table).map_err(|e| ScenarioError::Parse {
-            source_name: None,
-            msg: e.to_string(),
-        })?;
-        let s: CellScenario = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
-            source_name: Some("cell".into()),
-            msg: e.message().to_string(),
-        })?;
-        finite_gt("dt_ms", s.dt_ms, 0.0)?;
-        finite_gt("t_end_ms", s.t_end_ms, 0.0)?;
-        if s.record_every == 0 {
+        let s: CellScenario =
+            toml::Value::Table(all)
+                .try_into()
+                .map_err(|e: toml::de::Error| ScenarioError::Parse {
+                    source_name: Some("cell".into()),
+                    msg: e.message().replace('\n', " "),
+                })?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// The most trace rows a run may record (each a few hundred bytes: ≈ 10 GB).
+    pub const MAX_ROWS: f64 = 5e7;
+
+    /// Every value against its range.
+    fn validate(&self) -> Result<(), ScenarioError> {
+        finite_gt("dt_ms", self.dt_ms, 0.0)?;
+        if self.dt_ms > 10.0 {
+            return Err(invalid(
+                "dt_ms",
+                self.dt_ms,
+                "must be ≤ 10 ms (the kinetics' time constants are ≈ 1 ms)".into(),
+            ));
+        }
+        finite_gt("t_end_ms", self.t_end_ms, 0.0)?;
+        if self.t_end_ms < 2.0 * self.dt_ms {
+            return Err(invalid(
+                "t_end_ms",
+                self.t_end_ms,
+                format!(
+                    "must be at least two steps (2 × dt_ms = {} ms)",
+                    2.0 * self.dt_ms
+                ),
+            ));
+        }
+        if self.record_every == 0 {
             return Err(invalid("record_every", 0, "must be ≥ 1".into()));
         }
-        s.stimulus
+        let rows = self.t_end_ms / self.dt_ms / self.record_every as f64;
+        if rows > Self::MAX_ROWS {
+            return Err(invalid(
+                "t_end_ms",
+                self.t_end_ms,
+                format!(
+                    "records {rows:.3e} rows of the trace (t_end_ms / dt_ms / record_every), more than {:.0e}; raise record_every or dt_ms, or shorten t_end_ms",
+                    Self::MAX_ROWS
+                ),
+            ));
+        }
+        self.stimulus
             .validate()
             .map_err(|m| param_error("stimulus", &m))?;
-        Ok(s)
+        let st = &self.stimulus;
+        if st.count > 0 && st.amplitude != 0.0 && st.duration < self.dt_ms {
+            return Err(invalid(
+                "dt_ms",
+                self.dt_ms,
+                format!(
+                    "must be ≤ stimulus.duration = {} ms, or the stimulus falls between steps",
+                    st.duration
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The cell model.

@@ -18,6 +18,33 @@ fn describe_toml_error(e: &toml::de::Error, text: &str) -> String {
     }
 }
 
+/// The first `--set` that alone makes `text` (valid without it) fail to match the schema,
+/// as an error naming it.
+fn blame_override(text: &str, overrides: &[String]) -> Option<ScenarioError> {
+    if overrides.is_empty() || toml::from_str::<Scenario>(text).is_err() {
+        return None;
+    }
+    for o in overrides {
+        let mut value: toml::Table = text.parse().ok()?;
+        apply_override(&mut value, o).ok()?;
+        if let Err(e) = toml::Value::Table(value).try_into::<Scenario>() {
+            let msg = e.message().replace('\n', " ");
+            let why = if msg.starts_with("missing field") {
+                format!(
+                    "{msg}: the scenario has no such table, and the one this --set creates needs its other keys too (set them as well, or add the table to the file)"
+                )
+            } else {
+                msg
+            };
+            return Some(ScenarioError::Override {
+                arg: o.clone(),
+                why,
+            });
+        }
+    }
+    None
+}
+
 impl Scenario {
     /// Parse TOML text, apply `key.path=value` overrides, and validate.
     pub fn from_toml(
@@ -42,8 +69,17 @@ impl Scenario {
             }
             toml::to_string(&value).map_err(|e| parse_err(e.to_string()))?
         };
-        let scn: Scenario = toml::from_str(&effective)
-            .map_err(|e| parse_err(describe_toml_error(&e, &effective)))?;
+        let scn: Scenario = match toml::from_str(&effective) {
+            Ok(s) => s,
+            Err(e) => {
+                // With overrides, the rewritten text's line numbers mean nothing to the user:
+                // name the `--set` that breaks a file that is fine without it.
+                if let Some(blame) = blame_override(text, overrides) {
+                    return Err(blame);
+                }
+                return Err(parse_err(describe_toml_error(&e, &effective)));
+            }
+        };
         scn.validate()?;
         Ok(scn)
     }
