@@ -508,6 +508,8 @@ fn a_coupled_run_that_goes_non_finite_fails_with_exit_1_and_says_where() {
         "output.maps=false",
         "output.figures=false",
         "pacemaker=[{layer='circular', at_deg_cm=[0.0, 10.0], radius_cm=3.0, amplitude_ua_per_cm2=1e300, duration_ms=5.0}]",
+        // Outside the plausible range on purpose: this tests the watchdog.
+        "validation.plausible_ranges=false",
     ];
     expect_failed_run(
         &with_sets(&base, &sets),

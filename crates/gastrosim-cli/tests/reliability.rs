@@ -342,8 +342,8 @@ fn a_damaged_or_foreign_checkpoint_is_refused_with_one_line() {
 }
 
 /// A full disk (a 1 MiB tmpfs; needs root, as in CI): the run fails with exit 1 and one line
-/// naming the file, `summary.json` says `failed` where it could be written, and no temporary
-/// file is left.
+/// naming the file, `summary.json` says `failed` (written in place when no temporary copy
+/// fits), and no temporary file is left.
 #[test]
 #[ignore]
 fn a_full_disk_fails_the_run_with_exit_1_and_leaves_no_temporary_file() {
@@ -383,10 +383,12 @@ fn a_full_disk_fails_the_run_with_exit_1_and_leaves_no_temporary_file() {
         "{e}"
     );
     assert!(tmp.is_empty(), "temporary files left: {tmp:?}");
-    if let Some(s) = s {
-        let v: serde_json::Value = serde_json::from_str(&s).unwrap();
-        assert!(v["status"] == "failed" || v["status"] == "running", "{v}");
-    }
+    let v: serde_json::Value = serde_json::from_str(&s.expect("summary.json")).unwrap();
+    assert_eq!(v["status"], "failed", "{v}");
+    assert!(
+        v["reason"].as_str().unwrap().contains("No space left"),
+        "{v}"
+    );
 }
 
 fn walk_names(d: &Path) -> Vec<String> {

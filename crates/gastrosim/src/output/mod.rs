@@ -68,6 +68,20 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     atomic::write_bytes(path, bytes).map_err(|e| OutputError::io(path, e))
 }
 
+/// Write `summary.json` (or another small status file): atomically, and when that fails (a
+/// full disk has no room for the temporary copy) in place over the previous one, whose
+/// space the truncation frees. A reader may then see a truncated file only if the process
+/// dies during that one write.
+pub fn write_status(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    match write_atomic(path, bytes) {
+        Ok(()) => Ok(()),
+        Err(e) => match std::fs::write(path, bytes) {
+            Ok(()) => Ok(()),
+            Err(_) => Err(e),
+        },
+    }
+}
+
 /// Check that `out` can be created and written, before any work.
 pub fn prepare_output_dir(out: &Path) -> Result<(), OutputError> {
     std::fs::create_dir_all(out).map_err(|e| OutputError::io(out, e))?;

@@ -69,7 +69,7 @@ impl<'a> Conclusion<'a> {
             node_steps_per_s: 0.0,
         };
         let s = Summary::before_start(facts, steps, residual);
-        write_atomic(&self.out.join("summary.json"), s.to_json().as_bytes()).is_ok()
+        crate::output::write_status(&self.out.join("summary.json"), s.to_json().as_bytes()).is_ok()
     }
 
     /// A run that failed after it started and before its loop (an output or the coupling
@@ -151,7 +151,10 @@ impl<'a> Conclusion<'a> {
             sections.electro,
             sections.coupling,
         );
-        let written = write_atomic(&self.out.join("summary.json"), summary.to_json().as_bytes());
+        let written = crate::output::write_status(
+            &self.out.join("summary.json"),
+            summary.to_json().as_bytes(),
+        );
         match (failure, written) {
             (Some((message, source)), w) => Err(RunError::Failed {
                 message,

@@ -175,6 +175,78 @@ pub const PLAUSIBLE: &[Range] = &[
         "a time constant",
     ),
     r(
+        "electro.smooth_muscle.phi_alpha_m",
+        -500.0,
+        500.0,
+        "mV",
+        GATE,
+    ),
+    r(
+        "electro.smooth_muscle.phi_beta_m",
+        -500.0,
+        500.0,
+        "mV",
+        GATE,
+    ),
+    r(
+        "electro.smooth_muscle.phi_alpha_h",
+        -500.0,
+        500.0,
+        "mV",
+        GATE,
+    ),
+    r(
+        "electro.smooth_muscle.phi_beta_h",
+        -500.0,
+        500.0,
+        "mV",
+        GATE,
+    ),
+    r(
+        "electro.smooth_muscle.phi_alpha_n",
+        -500.0,
+        500.0,
+        "mV",
+        GATE,
+    ),
+    r(
+        "electro.smooth_muscle.phi_beta_n",
+        -500.0,
+        500.0,
+        "mV",
+        GATE,
+    ),
+    r("electro.smooth_muscle.phi_z", -500.0, 500.0, "mV", GATE),
+    r(
+        "electro.smooth_muscle.zeta",
+        0.0,
+        1e3,
+        "1/µM",
+        "the calcium-channel inhibition (≈ 0.5)",
+    ),
+    r(
+        "electro.smooth_muscle.k_ca_in",
+        0.0,
+        1.0,
+        "µM/(ms·mV)",
+        "calcium entry per charge (≈ 1e-5)",
+    ),
+    r(
+        "electro.smooth_muscle.k_ca_out",
+        0.0,
+        1e3,
+        "1/ms",
+        "a calcium removal rate (≈ 3e-4)",
+    ),
+    r("electro.nagumo.k", 0.0, 1e3, "1/ms", "a reaction rate (1)"),
+    r(
+        "electro.nagumo.a",
+        0.0,
+        1.0,
+        "1",
+        "the threshold of the bistable reaction",
+    ),
+    r(
         "electro.smooth_muscle.time_scale",
         1e-3,
         1e3,
@@ -200,6 +272,41 @@ pub const PLAUSIBLE: &[Range] = &[
         60.0,
         "°C",
         "the Q10 law is measured between 6 and 30 °C",
+    ),
+    r(
+        "active.c7",
+        -1e4,
+        1e4,
+        "mN/cm (per µM^k)",
+        "a coefficient of the quartic active law (≈ 1–50)",
+    ),
+    r(
+        "active.c8",
+        -1e4,
+        1e4,
+        "mN/cm (per µM^k)",
+        "a coefficient of the quartic active law (≈ 1–50)",
+    ),
+    r(
+        "active.c9",
+        -1e4,
+        1e4,
+        "mN/cm (per µM^k)",
+        "a coefficient of the quartic active law (≈ 1–50)",
+    ),
+    r(
+        "active.c10",
+        -1e4,
+        1e4,
+        "mN/cm (per µM^k)",
+        "a coefficient of the quartic active law (≈ 1–50)",
+    ),
+    r(
+        "active.c11",
+        -1e4,
+        1e4,
+        "mN/cm (per µM^k)",
+        "a coefficient of the quartic active law (≈ 1–50)",
     ),
     r("active.ca_min_um", 0.0, 1e4, "µM", "calcium concentrations"),
     r("active.ca_max_um", 0.0, 1e4, "µM", "calcium concentrations"),
@@ -294,6 +401,9 @@ fn numbers_at(v: &toml::Value, path: &[&str], prefix: String, out: &mut Vec<(Str
 
 /// Every plausible range that `scn` leaves: the first one, as the error.
 pub fn check_plausible(scn: &Scenario) -> Result<(), ScenarioError> {
+    if !scn.validation.plausible_ranges {
+        return Ok(());
+    }
     let Ok(v) = toml::Value::try_from(scn) else {
         return Ok(());
     };
@@ -307,7 +417,7 @@ pub fn check_plausible(scn: &Scenario) -> Result<(), ScenarioError> {
                     &key,
                     bound(x),
                     format!(
-                        "is outside the plausible range [{}, {}] {} ({}; docs/parameters.md, \"Plausible ranges\")",
+                        "is outside the plausible range [{}, {}] {} ({}; docs/parameters.md, \"Plausible ranges\"; validation.plausible_ranges = false lets it through)",
                         bound(r.lo), bound(r.hi), r.unit, r.why
                     ),
                 ));

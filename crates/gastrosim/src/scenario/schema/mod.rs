@@ -50,6 +50,32 @@ pub struct Scenario {
     /// Probes (`[[probe]]` tables).
     #[serde(default, rename = "probe", skip_serializing_if = "Vec::is_empty")]
     pub probes: Vec<ProbeSpec>,
+    /// Which checks the validation runs (written out only when changed).
+    #[serde(default, skip_serializing_if = "ValidationSpec::is_default")]
+    pub validation: ValidationSpec,
+}
+
+/// `[validation]`: the checks beyond the allowed ranges.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ValidationSpec {
+    /// Refuse values outside the plausible ranges (`docs/parameters.md`, "Plausible
+    /// ranges"); `false` lets a deliberate experiment with extreme values through.
+    pub plausible_ranges: bool,
+}
+
+impl Default for ValidationSpec {
+    fn default() -> Self {
+        Self {
+            plausible_ranges: true,
+        }
+    }
+}
+
+impl ValidationSpec {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 /// Kind of reference surface.
