@@ -442,9 +442,13 @@ fn run_cmd(
                 Status::Interrupted => Err(Failure {
                     code: signal_code(),
                     msg: format!(
-                        "{} (summary.json written with status \"interrupted\"; continue with `gastrosim run --resume {}`)",
+                        "{} (summary.json written with status \"interrupted\"; {})",
                         s.reason.as_deref().unwrap_or("run interrupted"),
-                        o.out.display()
+                        if o.out.join(gastrosim::run::CHECKPOINT_FILE).exists() {
+                            format!("continue with `gastrosim run --resume {}`", o.out.display())
+                        } else {
+                            "no checkpoint (output.checkpoint = false): run it again".to_string()
+                        }
                     ),
                 }),
                 _ => Ok(()),

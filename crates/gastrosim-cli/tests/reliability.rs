@@ -405,3 +405,38 @@ fn walk_names(d: &Path) -> Vec<String> {
     }
     v
 }
+
+/// A relaxation ends at equilibrium (a callback's stop, not a stop rule): resuming its final
+/// checkpoint re-does only the final outputs, bit for bit, and takes no step.
+#[test]
+fn resuming_a_finished_run_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("done");
+    let o = bin()
+        .args([
+            "run",
+            "--scenario",
+            "cylinder",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "output.every_s=0.5",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = contents(&out);
+    let r = bin()
+        .args(["run", "--resume", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", stderr(&r));
+    let after = contents(&out);
+    assert_eq!(
+        before.keys().collect::<Vec<_>>(),
+        after.keys().collect::<Vec<_>>()
+    );
+    for (k, v) in &before {
+        assert!(v == &after[k], "{} differs after the resume", k.display());
+    }
+}

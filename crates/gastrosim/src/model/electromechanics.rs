@@ -484,7 +484,16 @@ impl Model for Electromechanics {
         s.read_f64("coupling.checked", &mut self.checked)?;
         self.halvings = s.u64s_exact("coupling.halvings", 1)?[0];
         s.read_pairs("coupling.ta", &mut self.ta)?;
-        self.x_feedback = s.v3s("coupling.x_feedback")?;
+        let x_feedback = s.v3s("coupling.x_feedback")?;
+        let n = self.reference.len();
+        if !(x_feedback.is_empty() || x_feedback.len() == n) {
+            return Err(StateError::Length {
+                name: "coupling.x_feedback".into(),
+                expected: 3 * n,
+                got: 3 * x_feedback.len(),
+            });
+        }
+        self.x_feedback = x_feedback;
         if self.feedback && !self.x_feedback.is_empty() {
             self.tissue.update_geometry(&self.x_feedback);
         }

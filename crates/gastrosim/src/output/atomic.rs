@@ -9,17 +9,58 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 
-/// Every path committed by this process and not yet claimed by a run's manifest
-/// ([`take_written_under`]).
-static WRITTEN: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+/// The manifest file of a run folder: one path per line, relative to the folder, appended
+/// by every commit under the folder while a run records into it ([`record_into`]).
+pub const MANIFEST_FILE: &str = ".gastrosim-manifest";
 
-/// The paths committed under `dir` since the last call for it (for a run's manifest of the
-/// files it wrote; `crate::output::guard`).
-pub fn take_written_under(dir: &Path) -> Vec<PathBuf> {
-    let mut w = WRITTEN.lock().unwrap_or_else(|e| e.into_inner());
-    let (mine, rest): (Vec<PathBuf>, Vec<PathBuf>) = w.drain(..).partition(|p| p.starts_with(dir));
-    *w = rest;
-    mine
+/// The folders whose commits are appended to their manifest.
+static RUN_DIRS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// While this lives, every file committed under its folder is appended to the folder's
+/// manifest (so that even a run killed a moment later leaves the list of what it wrote).
+#[derive(Debug)]
+pub struct Recording {
+    dir: PathBuf,
+}
+
+/// Record the files committed under `dir` into its manifest until the returned guard drops.
+pub fn record_into(dir: &Path) -> Recording {
+    RUN_DIRS
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push(dir.to_path_buf());
+    Recording {
+        dir: dir.to_path_buf(),
+    }
+}
+
+impl Drop for Recording {
+    fn drop(&mut self) {
+        let mut dirs = RUN_DIRS.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(i) = dirs.iter().position(|d| *d == self.dir) {
+            dirs.remove(i);
+        }
+    }
+}
+
+/// Append `path` to the manifest of every recording folder that holds it.
+fn note_committed(path: &Path) {
+    let dirs = RUN_DIRS.lock().unwrap_or_else(|e| e.into_inner());
+    for d in dirs.iter() {
+        if let Ok(rel) = path.strip_prefix(d) {
+            if rel == Path::new(MANIFEST_FILE) {
+                continue;
+            }
+            let line = format!("{}\n", rel.to_string_lossy());
+            // Best effort: a manifest that cannot be appended to only means that a later
+            // run may leave this file in place.
+            let _ = fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(d.join(MANIFEST_FILE))
+                .and_then(|mut f| f.write_all(line.as_bytes()));
+        }
+    }
 }
 
 /// A unique temporary path next to `path`, keeping its extension (some encoders pick the
@@ -93,10 +134,7 @@ fn commit(tmp: &Path, path: &Path, written: io::Result<()>) -> io::Result<()> {
         fs::rename(tmp, path)
     });
     match result {
-        Ok(()) => WRITTEN
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push(path.to_path_buf()),
+        Ok(()) => note_committed(path),
         Err(_) => {
             let _ = fs::remove_file(tmp);
         }

@@ -3,7 +3,7 @@
 //! those (its own earlier outputs: stale frames, maps of other times) and never anything
 //! else.
 
-use super::atomic::take_written_under;
+pub use super::atomic::MANIFEST_FILE;
 use super::OutputError;
 use std::collections::BTreeSet;
 use std::path::{Component, Path, PathBuf};
@@ -11,19 +11,18 @@ use std::path::{Component, Path, PathBuf};
 /// The lock file of a folder in use (holds the pid of the run).
 pub const LOCK_FILE: &str = ".gastrosim.lock";
 
-/// The manifest: one path per line, relative to the folder.
-pub const MANIFEST_FILE: &str = ".gastrosim-manifest";
-
 /// Why a folder cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum GuardError {
     /// Another live process holds the lock.
-    #[error("--out {dir}: the folder is in use by the run of process {pid} (lock {lock}); wait for it to end, or choose another --out")]
+    #[error("--out {dir}: the folder is in use by the run of process {pid} on {host} (lock {lock}); wait for it to end, or choose another --out")]
     Busy {
         /// The folder.
         dir: String,
-        /// The holder.
+        /// The holder's pid.
         pid: u32,
+        /// The holder's host.
+        host: String,
         /// The lock file.
         lock: String,
     },
@@ -32,13 +31,18 @@ pub enum GuardError {
     Output(#[from] OutputError),
 }
 
-/// The lock on an output folder, released when dropped.
+/// The lock on an output folder: an advisory file lock (`flock` on Unix, `LockFileEx` on
+/// Windows, through `std::fs::File::try_lock`) on `.gastrosim.lock`, which holds the pid and
+/// host of the run for the message a second run gets. The operating system releases the lock
+/// when the process ends, however it ends, so a killed run leaves no stale lock.
 #[derive(Debug)]
 pub struct OutputLock {
     path: PathBuf,
+    file: std::fs::File,
 }
 
-/// Whether process `pid` is alive (where `/proc` tells; elsewhere a lock is assumed live).
+/// Whether process `pid` is alive (where `/proc` tells; elsewhere it is assumed alive, and
+/// its temporary files are kept).
 fn alive(pid: u32) -> bool {
     let proc = Path::new("/proc");
     if proc.is_dir() {
@@ -48,55 +52,91 @@ fn alive(pid: u32) -> bool {
     }
 }
 
+/// This machine's name, for the lock's message (where the OS tells).
+fn host() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "this host".into())
+}
+
+/// Whether `file` is still the file at `path` (a holder that just released the lock may have
+/// removed and another run re-created it).
+fn same_file(file: &std::fs::File, path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (file.metadata(), std::fs::metadata(path)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (file, path);
+        true
+    }
+}
+
 impl OutputLock {
-    /// Lock `dir` (which exists) for this process. A lock left by a process that is gone
-    /// (killed) is taken over; one held by a live process is refused. Once locked, the
-    /// temporary files that killed writers left in the folder are removed.
+    /// Lock `dir` (which exists) for this process, or say who holds it. Once locked, the
+    /// temporary files that killed writers left in the folders of the previous run are
+    /// removed.
     pub fn acquire(dir: &Path) -> Result<Self, GuardError> {
         let path = dir.join(LOCK_FILE);
-        let me = std::process::id();
-        for _ in 0..2 {
-            match std::fs::OpenOptions::new()
+        loop {
+            let file = std::fs::OpenOptions::new()
+                .read(true)
                 .write(true)
-                .create_new(true)
+                .create(true)
+                .truncate(false)
                 .open(&path)
-            {
-                Ok(mut f) => {
-                    use std::io::Write;
-                    writeln!(f, "{me}").map_err(|e| OutputError::io(&path, e))?;
-                    super::atomic::remove_stale_temporaries(dir, &|pid| pid == me || alive(pid));
-                    return Ok(Self { path });
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let holder = std::fs::read_to_string(&path)
-                        .ok()
-                        .and_then(|s| s.trim().parse::<u32>().ok());
-                    match holder {
-                        Some(pid) if pid != me && alive(pid) => {
-                            return Err(GuardError::Busy {
-                                dir: dir.display().to_string(),
-                                pid,
-                                lock: path.display().to_string(),
-                            })
-                        }
-                        // Stale (its process is gone), unreadable, or ours from before.
-                        _ => std::fs::remove_file(&path).map_err(|e| OutputError::io(&path, e))?,
+                .map_err(|e| OutputError::io(&path, e))?;
+            match file.try_lock() {
+                Ok(()) => {
+                    if !same_file(&file, &path) {
+                        continue;
                     }
+                    use std::io::{Seek, Write};
+                    let mut f = &file;
+                    let text = format!("{} {}\n", std::process::id(), host());
+                    f.set_len(0)
+                        .and_then(|()| f.seek(std::io::SeekFrom::Start(0)).map(|_| ()))
+                        .and_then(|()| f.write_all(text.as_bytes()))
+                        .map_err(|e| OutputError::io(&path, e))?;
+                    let me = std::process::id();
+                    let mut dirs = vec![dir.to_path_buf()];
+                    dirs.extend(Manifest::read(dir).folders());
+                    for d in dirs {
+                        super::atomic::remove_stale_temporaries(&d, &|pid| pid == me || alive(pid));
+                    }
+                    return Ok(Self { path, file });
                 }
-                Err(e) => return Err(OutputError::io(&path, e).into()),
+                Err(std::fs::TryLockError::WouldBlock) => {
+                    let holder = std::fs::read_to_string(&path).unwrap_or_default();
+                    let mut it = holder.split_whitespace();
+                    let pid = it.next().and_then(|p| p.parse().ok()).unwrap_or(0);
+                    let on = it.next().unwrap_or("?").to_string();
+                    return Err(GuardError::Busy {
+                        dir: dir.display().to_string(),
+                        pid,
+                        host: on,
+                        lock: path.display().to_string(),
+                    });
+                }
+                Err(std::fs::TryLockError::Error(e)) => {
+                    return Err(OutputError::io(&path, e).into())
+                }
             }
         }
-        Err(OutputError::io(
-            &path,
-            std::io::Error::other("the lock was taken by another run meanwhile"),
-        )
-        .into())
     }
 }
 
 impl Drop for OutputLock {
     fn drop(&mut self) {
+        // Removed while still held, so that no other run locks the old file meanwhile (it
+        // re-checks that the file it locked is the one at the path).
         let _ = std::fs::remove_file(&self.path);
+        let _ = self.file.unlock();
     }
 }
 
@@ -162,32 +202,31 @@ impl Manifest {
         Ok(removed)
     }
 
-    /// Add the files this process wrote into the folder since the last update, and write
-    /// the manifest (atomically).
-    pub fn update(&mut self) -> Result<(), OutputError> {
-        for p in take_written_under(&self.dir) {
-            if let Ok(rel) = p.strip_prefix(&self.dir) {
-                if rel != Path::new(MANIFEST_FILE) && inside(rel) {
-                    self.files.insert(rel.to_path_buf());
-                }
-            }
+    /// Rewrite the manifest on disk without duplicate lines (the commits append to it while
+    /// a run records; [`super::atomic::record_into`]).
+    pub fn compact(dir: &Path) -> Result<(), OutputError> {
+        let m = Self::read(dir);
+        if m.files.is_empty() {
+            return Ok(());
         }
         let mut text = String::new();
-        for f in &self.files {
+        for f in &m.files {
             text.push_str(&f.to_string_lossy());
             text.push('\n');
         }
-        super::write_atomic(&self.dir.join(MANIFEST_FILE), text.as_bytes())?;
-        // The manifest's own commit is not one of the run's outputs.
-        let _ = take_written_under(&self.dir.join(MANIFEST_FILE));
-        Ok(())
+        super::write_atomic(&dir.join(MANIFEST_FILE), text.as_bytes())
     }
 
-    /// Merge the files this process wrote into `dir` since the last record into the
-    /// manifest on disk (a run calls this at each output time, so that even a killed run
-    /// leaves a manifest of what it wrote).
-    pub fn record(dir: &Path) -> Result<(), OutputError> {
-        Self::read(dir).update()
+    /// The folders that hold the manifest's files (absolute, the run folder excluded).
+    pub fn folders(&self) -> Vec<PathBuf> {
+        let set: BTreeSet<PathBuf> = self
+            .files
+            .iter()
+            .filter_map(|f| f.parent())
+            .filter(|p| !p.as_os_str().is_empty())
+            .map(|p| self.dir.join(p))
+            .collect();
+        set.into_iter().collect()
     }
 
     /// The files (relative to the folder).
@@ -201,27 +240,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_live_lock_is_refused_and_a_stale_one_taken_over() {
+    fn a_held_lock_is_refused_and_released_when_dropped() {
         let d = tempfile::tempdir().unwrap();
         let l = OutputLock::acquire(d.path()).unwrap();
-        assert!(d.path().join(LOCK_FILE).exists());
+        let text = std::fs::read_to_string(d.path().join(LOCK_FILE)).unwrap();
+        assert!(text.starts_with(&std::process::id().to_string()), "{text}");
+        // A second lock (another open file description, as another process has) is refused.
+        let e = OutputLock::acquire(d.path()).unwrap_err().to_string();
+        assert!(e.contains("in use by the run of process"), "{e}");
         drop(l);
         assert!(!d.path().join(LOCK_FILE).exists());
-        // Held by a live process (pid 1 exists on Linux).
-        std::fs::write(d.path().join(LOCK_FILE), "1\n").unwrap();
-        if Path::new("/proc/1").exists() {
-            let e = OutputLock::acquire(d.path()).unwrap_err().to_string();
-            assert!(e.contains("in use by the run of process 1"), "{e}");
-        }
-        // Left by a process that is gone.
-        std::fs::write(d.path().join(LOCK_FILE), format!("{}\n", u32::MAX - 1)).unwrap();
+        // A lock file left behind (a killed run) holds no lock: it is taken.
+        std::fs::write(d.path().join(LOCK_FILE), "4294967294 elsewhere\n").unwrap();
         let l = OutputLock::acquire(d.path()).unwrap();
-        assert_eq!(
-            std::fs::read_to_string(d.path().join(LOCK_FILE))
-                .unwrap()
-                .trim(),
-            std::process::id().to_string()
-        );
         drop(l);
     }
 
@@ -230,10 +261,15 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         let dir = d.path();
         std::fs::write(dir.join("mine.txt"), "user").unwrap();
-        let mut m = Manifest::read(dir);
-        super::super::write_atomic(&dir.join("fields").join("frame_0000.vts"), b"a").unwrap();
-        super::super::write_atomic(&dir.join("summary.json"), b"{}").unwrap();
-        m.update().unwrap();
+        {
+            let _rec = super::super::atomic::record_into(dir);
+            super::super::write_atomic(&dir.join("fields").join("frame_0000.vts"), b"a").unwrap();
+            super::super::write_atomic(&dir.join("summary.json"), b"{}").unwrap();
+            super::super::write_atomic(&dir.join("summary.json"), b"{1}").unwrap();
+        }
+        // Written after the recording ended: not listed.
+        super::super::write_atomic(&dir.join("later.txt"), b"x").unwrap();
+        Manifest::compact(dir).unwrap();
         let listed: Vec<_> = Manifest::read(dir).files().map(Path::to_path_buf).collect();
         assert_eq!(
             listed,
@@ -249,7 +285,7 @@ mod tests {
         std::fs::write(dir.join(MANIFEST_FILE), text).unwrap();
         let mut again = Manifest::read(dir);
         assert_eq!(again.remove_files().unwrap(), 2);
-        assert!(dir.join("mine.txt").exists());
+        assert!(dir.join("mine.txt").exists() && dir.join("later.txt").exists());
         assert!(dir.join("fields").join("notes.txt").exists());
         assert!(!dir.join("summary.json").exists());
         assert!(!dir.join(MANIFEST_FILE).exists());

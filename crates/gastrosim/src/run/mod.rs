@@ -215,6 +215,7 @@ pub fn run_with(
     prepare_output_dir(out)?;
     let _lock = OutputLock::acquire(out)?;
     Manifest::read(out).remove_files()?;
+    let _recording = crate::output::atomic::record_into(out);
     // A checkpoint of an earlier run (of a version without manifests) is not this run's.
     let stale = out.join(CHECKPOINT_FILE);
     if stale.exists() {
@@ -250,6 +251,7 @@ pub fn resume(
             ),
         )));
     }
+    let _recording = crate::output::atomic::record_into(out);
     let ck = read_checkpoint(out)?;
     let source = path.display().to_string();
     let scn = Scenario::from_toml(&ck.scenario, Some(&source), &[])?;
@@ -258,13 +260,13 @@ pub fn resume(
     finish_manifest(out, result)
 }
 
-/// Record the run's files in the manifest of `out`; a run that succeeded and whose manifest
-/// cannot be written has failed.
+/// Compact the manifest of `out` (the commits appended to it); a run that succeeded and
+/// whose manifest cannot be written has failed.
 fn finish_manifest(
     out: &Path,
     result: Result<RunOutcome, RunError>,
 ) -> Result<RunOutcome, RunError> {
-    let recorded = Manifest::record(out);
+    let recorded = Manifest::compact(out);
     match (result, recorded) {
         (Ok(_), Err(e)) => Err(RunError::Failed {
             message: e.to_string(),

@@ -657,15 +657,21 @@ pub(super) fn run_electromechanical(
     let c = Conclusion::new(&resolved, out, start, Phase::Coupled);
     let g = surf.grid;
     let mut session = Session::new(&resolved, out, g, opts, resume);
+    let resumed = session.resumed().is_some();
+    // A resumed run checks its checkpoint against the scenario before it writes anything.
+    let start_from = match session.resumed() {
+        Some(st) => Ok(restore_inflated(&surf, stepper, st).map_err(super::session::misfit)?),
+        None => Err(stepper),
+    };
     let started = write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes())
         .and_then(|()| session.running(0.0, 0));
     if let Err(e) = started {
         return Err(c.fail(g, e.to_string(), Some(Box::new(e))));
     }
-    let resumed = session.resumed().is_some();
-    let inflated = match session.resumed() {
-        Some(st) => restore_inflated(&surf, stepper, st).map_err(super::session::misfit)?,
-        None => match inflate_until(&resolved, &surf, stepper, obs, session.interrupt()) {
+    // `Ok`: the inflated state of a resumed run; `Err`: the stepper a fresh run inflates.
+    let inflated = match start_from {
+        Ok(i) => i,
+        Err(stepper) => match inflate_until(&resolved, &surf, stepper, obs, session.interrupt()) {
             Ok(i) => i,
             Err(NotInflated::Failed { message }) => return Err(c.fail(g, message, None)),
             Err(NotInflated::Unconverged {

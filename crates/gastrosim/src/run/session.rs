@@ -125,8 +125,7 @@ fn write_running(
     steps: u64,
 ) -> Result<(), crate::output::OutputError> {
     let s = Summary::running(facts.clone(), t, steps);
-    write_atomic(&out.join("summary.json"), s.to_json().as_bytes())?;
-    crate::output::guard::Manifest::record(out)
+    write_atomic(&out.join("summary.json"), s.to_json().as_bytes())
 }
 
 /// `summary.json` with `status = running`, at the start and on its schedule.

@@ -143,11 +143,14 @@ impl Scenario {
                     ));
                 }
                 prev = b.upto;
-                if b.name.is_empty() || b.name.contains([',', '"', '\n']) {
+                if b.name.is_empty()
+                    || b.name.contains([',', '"'])
+                    || b.name.chars().any(char::is_control)
+                {
                     return Err(invalid(
                         &format!("geometry.bands[{k}].name"),
                         &b.name,
-                        "must be non-empty without commas or quotes".into(),
+                        "must be non-empty, without commas, quotes or control characters (tabs, newlines)".into(),
                     ));
                 }
                 if let Some(first) = bands[..k].iter().position(|c| c.name == b.name) {
@@ -307,11 +310,14 @@ impl Scenario {
     /// Probe names (unique, usable as CSV column prefixes) and positions.
     fn validate_probes(&self) -> Result<(), ScenarioError> {
         for (k, p) in self.probes.iter().enumerate() {
-            if p.name.is_empty() || p.name.contains([',', '"', '\n']) {
+            if p.name.is_empty()
+                || p.name.contains([',', '"'])
+                || p.name.chars().any(char::is_control)
+            {
                 return Err(invalid(
                     &format!("probe[{k}].name"),
                     &p.name,
-                    "must be non-empty without commas or quotes".into(),
+                    "must be non-empty, without commas, quotes or control characters (tabs, newlines)".into(),
                 ));
             }
             p.at.check(&format!("probe[{k}]"))?;

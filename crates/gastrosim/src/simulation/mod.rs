@@ -252,6 +252,20 @@ impl<'a, M: Model> Simulation<'a, M> {
             sched.restore_state("loop.checkpoint", s)?;
         }
         self.start = Some(Instant::now());
+        // A snapshot taken at the end of a run that ended (not interrupted) only re-does the
+        // final hooks: the run does not step on past where it stopped.
+        if let Ok(code) = s.u64s_exact("loop.end", 1) {
+            let status = match code[0] {
+                0 => Some(Status::Complete),
+                1 => Some(Status::Incomplete),
+                _ => None,
+            };
+            if let Some(status) = status {
+                let reason = s.text("loop.end_reason").ok().map(str::to_string);
+                self.end(Stopped { status, reason }, None);
+                return Ok(());
+            }
+        }
         let clock = self.clock();
         for c in &mut self.callbacks {
             let r = c.callback.resume(&mut self.model, &clock);
@@ -395,15 +409,32 @@ impl<'a, M: Model> Simulation<'a, M> {
             sched.poll(&clock, |_| due = true);
         }
         if due {
-            if let Err(e) = self.write_checkpoint(&clock) {
+            if let Err(e) = self.write_checkpoint(&clock, None) {
                 return Some((failed(), Some(Failure::Callback(e))));
             }
         }
         None
     }
 
-    fn write_checkpoint(&mut self, clock: &Clock) -> Result<(), CallbackError> {
-        let snap = self.snapshot();
+    /// Hand a snapshot to the checkpoint's sink; `ended`: how the run ended, when this is
+    /// the checkpoint at its end.
+    fn write_checkpoint(
+        &mut self,
+        clock: &Clock,
+        ended: Option<&Stopped>,
+    ) -> Result<(), CallbackError> {
+        let mut snap = self.snapshot();
+        if let Some(st) = ended {
+            let code = match st.status {
+                Status::Complete => 0,
+                Status::Incomplete => 1,
+                _ => 2,
+            };
+            snap.put_u64("loop.end", &[code]);
+            if let Some(r) = &st.reason {
+                snap.put_text("loop.end_reason", r);
+            }
+        }
         match &mut self.checkpoint {
             Some((_, sink)) => sink(&snap, clock),
             None => Ok(()),
@@ -414,7 +445,7 @@ impl<'a, M: Model> Simulation<'a, M> {
     fn end(&mut self, stopped: Stopped, mut failure: Option<Failure<M::Error>>) {
         if failure.is_none() && stopped.status != Status::Failed && self.checkpoint.is_some() {
             let clock = self.clock();
-            if let Err(e) = self.write_checkpoint(&clock) {
+            if let Err(e) = self.write_checkpoint(&clock, Some(&stopped)) {
                 failure = Some(Failure::Callback(e));
             }
         }

@@ -455,6 +455,24 @@ fn an_interrupt_ends_the_run_at_a_step_boundary_and_the_checkpoint_resumes_it_bi
     // The resumed checkpoint schedule goes on where it was (8, 12, …), not from the start.
     assert_eq!(journal, vec![8, 12, 16, 20, 20]);
 
+    // The checkpoint at the end of a complete run resumes to the same end, without a step.
+    let (end_steps, end_state) = cks.last().cloned().unwrap();
+    let mut sum2 = Sum {
+        total: 0.0,
+        calls: 0,
+    };
+    let mut sim = Simulation::new(Decay::new(0.25));
+    sim.stop_at(Limit::Time(100.0), |_: &Decay| Stopped::complete());
+    sim.add_callback(Schedule::every_ms(0.5), &mut sum2);
+    sim.add_callback(
+        Schedule::every_steps(1),
+        FnCallback(|_m: &mut Decay, _c: &Clock, _at: f64| Ok(Control::Continue)),
+    );
+    sim.resume(&end_state).unwrap();
+    assert_eq!(sim.run().status, Status::Complete);
+    assert_eq!(sim.model().steps, end_steps);
+    drop(sim);
+
     // A snapshot of another loop does not fit.
     let mut fresh = Sum {
         total: 0.0,

@@ -189,7 +189,12 @@ impl<M: Model> Callback<M> for AnimationWriter<'_> {
         for (_, name, frames) in &mut self.fields {
             let key = format!("{prefix}.animation.{name}.lengths");
             let lens = s.u64s_exact(&key, self.t.len())?;
-            let total: u64 = lens.iter().sum();
+            let total = lens.iter().try_fold(0u64, |a, &n| a.checked_add(n)).ok_or(
+                crate::state::StateError::Code {
+                    name: key.clone(),
+                    code: u64::MAX,
+                },
+            )?;
             let v = s.f64s_exact(&format!("{prefix}.animation.{name}"), total as usize)?;
             frames.clear();
             let mut at = 0;

@@ -127,7 +127,15 @@ impl MembraneStepper {
             Some(v)
         };
         s.read_v3(&key("power_vector"), &mut self.scratch[0])?;
-        self.damping_vec = s.v3s(&key("damping_vector"))?;
+        let damping = s.v3s(&key("damping_vector"))?;
+        if !(damping.is_empty() || damping.len() == self.x.len()) {
+            return Err(StateError::Length {
+                name: key("damping_vector"),
+                expected: 3 * self.x.len(),
+                got: 3 * damping.len(),
+            });
+        }
+        self.damping_vec = damping;
         s.read_v3(&key("force"), &mut self.ws.force)?;
         s.read_v3(&key("f_el"), &mut self.ws.f_el)?;
         s.read_v3(&key("dv"), &mut self.ws.dv)?;
