@@ -431,12 +431,32 @@ fn resuming_a_finished_run_changes_nothing() {
         .output()
         .unwrap();
     assert!(r.status.success(), "{}", stderr(&r));
-    let after = contents(&out);
+    assert_same_as(&before, &out, "relaxation");
+    // A coupled run (its probe figure is drawn from the restored samples at the end).
+    let coupled = dir.path().join("coupled");
+    let o = bin().args(coupled_args(&coupled)).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = contents(&coupled);
+    let r = bin()
+        .args(["run", "--resume", coupled.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert_same_as(&before, &coupled, "coupled");
+}
+
+fn assert_same_as(before: &BTreeMap<PathBuf, Vec<u8>>, dir: &Path, what: &str) {
+    let after = contents(dir);
     assert_eq!(
         before.keys().collect::<Vec<_>>(),
-        after.keys().collect::<Vec<_>>()
+        after.keys().collect::<Vec<_>>(),
+        "{what}"
     );
-    for (k, v) in &before {
-        assert!(v == &after[k], "{} differs after the resume", k.display());
+    for (k, v) in before {
+        assert!(
+            v == &after[k],
+            "{what}: {} differs after the resume",
+            k.display()
+        );
     }
 }

@@ -252,6 +252,19 @@ impl<'a, M: Model> Simulation<'a, M> {
             sched.restore_state("loop.checkpoint", s)?;
         }
         self.start = Some(Instant::now());
+        let clock = self.clock();
+        for c in &mut self.callbacks {
+            let r = c.callback.resume(&mut self.model, &clock);
+            let end = match r {
+                Ok(Control::Continue) => None,
+                Ok(Control::Stop(st)) => Some((st, None)),
+                Err(e) => Some((failed(), Some(Failure::Callback(e)))),
+            };
+            if let Some((st, f)) = end {
+                self.end(st, f);
+                return Ok(());
+            }
+        }
         // A snapshot taken at the end of a run that ended (not interrupted) only re-does the
         // final hooks: the run does not step on past where it stopped.
         if let Ok(code) = s.u64s_exact("loop.end", 1) {
@@ -263,20 +276,6 @@ impl<'a, M: Model> Simulation<'a, M> {
             if let Some(status) = status {
                 let reason = s.text("loop.end_reason").ok().map(str::to_string);
                 self.end(Stopped { status, reason }, None);
-                return Ok(());
-            }
-        }
-        let clock = self.clock();
-        for c in &mut self.callbacks {
-            let r = c.callback.resume(&mut self.model, &clock);
-            let end = match r {
-                Ok(Control::Continue) => None,
-                Ok(Control::Stop(st)) => Some((st, None)),
-                Err(e) => Some((failed(), Some(Failure::Callback(e)))),
-            };
-            if let Some((st, f)) = end {
-                self.end(st, f);
-                break;
             }
         }
         Ok(())
