@@ -79,6 +79,14 @@ fn assert_same(a: &Path, b: &Path, what: &str) {
     }
 }
 
+/// `gastrosim run --resume out`.
+fn resume(out: &Path) -> Output {
+    bin()
+        .args(["run", "--resume", out.to_str().unwrap()])
+        .output()
+        .unwrap()
+}
+
 fn summary(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
@@ -168,19 +176,13 @@ fn faults_resume_bitwise(n: usize) {
             if !out.join("checkpoint.gsck").exists() {
                 // Stopped before the first checkpoint (during the inflation): a resume is
                 // refused with one line, and the run is started again.
-                let o = bin()
-                    .args(["run", "--resume", out.to_str().unwrap()])
-                    .output()
-                    .unwrap();
+                let o = resume(&out);
                 assert_eq!(o.status.code(), Some(2), "{what}: {}", stderr(&o));
                 assert!(stderr(&o).contains("holds no checkpoint.gsck"), "{what}");
                 let o = bin().args(coupled_args(&out)).output().unwrap();
                 assert!(o.status.success(), "{what}: {}", stderr(&o));
             } else {
-                let o = bin()
-                    .args(["run", "--resume", out.to_str().unwrap()])
-                    .output()
-                    .unwrap();
+                let o = resume(&out);
                 assert!(o.status.success(), "{what}: {}", stderr(&o));
                 resumed += 1;
             }
@@ -321,10 +323,7 @@ fn a_damaged_or_foreign_checkpoint_is_refused_with_one_line() {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0xff;
     std::fs::write(&ck, &bytes).unwrap();
-    let o = bin()
-        .args(["run", "--resume", out.to_str().unwrap()])
-        .output()
-        .unwrap();
+    let o = resume(&out);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let e = stderr(&o);
     let last = e.lines().last().unwrap();
@@ -333,10 +332,7 @@ fn a_damaged_or_foreign_checkpoint_is_refused_with_one_line() {
         "{e}"
     );
     std::fs::write(&ck, b"[geometry]\n").unwrap();
-    let o = bin()
-        .args(["run", "--resume", out.to_str().unwrap()])
-        .output()
-        .unwrap();
+    let o = resume(&out);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("is not a gastrosim checkpoint"));
 }
@@ -431,10 +427,7 @@ fn resuming_a_finished_run_changes_nothing() {
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let before = contents(&out);
-    let r = bin()
-        .args(["run", "--resume", out.to_str().unwrap()])
-        .output()
-        .unwrap();
+    let r = resume(&out);
     assert!(r.status.success(), "{}", stderr(&r));
     assert_same_as(&before, &out, "relaxation");
     // A coupled run (its probe figure is drawn from the restored samples at the end).
@@ -442,10 +435,7 @@ fn resuming_a_finished_run_changes_nothing() {
     let o = bin().args(coupled_args(&coupled)).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let before = contents(&coupled);
-    let r = bin()
-        .args(["run", "--resume", coupled.to_str().unwrap()])
-        .output()
-        .unwrap();
+    let r = resume(&coupled);
     assert!(r.status.success(), "{}", stderr(&r));
     assert_same_as(&before, &coupled, "coupled");
 }

@@ -143,16 +143,7 @@ impl Scenario {
                     ));
                 }
                 prev = b.upto;
-                if b.name.is_empty()
-                    || b.name.contains([',', '"'])
-                    || b.name.chars().any(char::is_control)
-                {
-                    return Err(invalid(
-                        &format!("geometry.bands[{k}].name"),
-                        &b.name,
-                        "must be non-empty, without commas, quotes or control characters (tabs, newlines)".into(),
-                    ));
-                }
+                check_name(&format!("geometry.bands[{k}].name"), &b.name)?;
                 if let Some(first) = bands[..k].iter().position(|c| c.name == b.name) {
                     return Err(invalid(
                         &format!("geometry.bands[{k}].name"),
@@ -306,20 +297,25 @@ impl Scenario {
     }
 }
 
+/// A name that becomes part of file names, CSV columns and table keys: non-empty, without
+/// commas, quotes or control characters.
+fn check_name(key: &str, name: &str) -> Result<(), ScenarioError> {
+    if name.is_empty() || name.contains([',', '"']) || name.chars().any(char::is_control) {
+        return Err(invalid(
+            key,
+            name,
+            "must be non-empty, without commas, quotes or control characters (tabs, newlines)"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
 impl Scenario {
     /// Probe names (unique, usable as CSV column prefixes) and positions.
     fn validate_probes(&self) -> Result<(), ScenarioError> {
         for (k, p) in self.probes.iter().enumerate() {
-            if p.name.is_empty()
-                || p.name.contains([',', '"'])
-                || p.name.chars().any(char::is_control)
-            {
-                return Err(invalid(
-                    &format!("probe[{k}].name"),
-                    &p.name,
-                    "must be non-empty, without commas, quotes or control characters (tabs, newlines)".into(),
-                ));
-            }
+            check_name(&format!("probe[{k}].name"), &p.name)?;
             p.at.check(&format!("probe[{k}]"))?;
             if let Some(first) = self.probes[..k].iter().position(|q| q.name == p.name) {
                 return Err(invalid(
