@@ -161,7 +161,7 @@ def main(out):
     q.append(f"| the circular-layer wave spreads faster than the longitudinal one | activated area at 0.8 s: {c8:.3f} (c) vs {l8:.3f} (l); at the end {act.get('circular', math.nan):.3f} vs {act.get('longitudinal', math.nan):.3f} | {'not testable: no spreading' if not spread else ('holds' if c8 > l8 else 'does not hold')} |")
     q.append("| compression / wrinkles in cardia and pylorus | most wrinkled: " + ", ".join(f"{r} {v:.2f}" for r, v in top) + " | see the list |")
 
-    return lines, q, f"run: {s['scenario']}, status {s['status']}, t = {s['t_end']} s, grid {s['grid']}, rest φ = {rest:.2f} mV", s["grid"]
+    return lines, q, f"run: {s['scenario']}, status {s['status']}, t = {s['t_end_s']} s, grid {s['grid']}, rest φ = {rest:.2f} mV", s["grid"]
 
 
 def numbers(text):

@@ -43,7 +43,7 @@ enum Cmd {
         /// Output folder.
         #[arg(long, default_value = "results")]
         out: PathBuf,
-        /// Override a scenario value, e.g. `--set pressure.p_kpa=0.5` (repeatable).
+        /// Override a scenario value, e.g. `--set pressure.p_kPa=0.5` (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
         /// Continue the run in DIR from its checkpoint (`DIR/checkpoint.gsck`), with the
@@ -146,15 +146,24 @@ fn load(
     set: &[String],
 ) -> Result<Scenario, Failure> {
     let bad = |msg: String| Failure { code: 2, msg };
-    match (file, scenario) {
+    let read = match (file, scenario) {
         (Some(path), _) => {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| bad(format!("cannot read scenario file {}: {e}", path.display())))?;
-            Scenario::from_toml(&text, Some(&path.display().to_string()), set)
-                .map_err(|e| bad(e.to_string()))
+            Scenario::read(&text, Some(&path.display().to_string()), set)
         }
-        (None, Some(name)) => Scenario::builtin(name, set).map_err(|e| bad(e.to_string())),
-        (None, None) => Scenario::builtin(DEFAULT_SCENARIO, set).map_err(|e| bad(e.to_string())),
+        (None, Some(name)) => Scenario::read_builtin(name, set),
+        (None, None) => Scenario::read_builtin(DEFAULT_SCENARIO, set),
+    }
+    .map_err(|e| bad(e.to_string()))?;
+    warn_deprecations(&read.deprecations);
+    Ok(read.scenario)
+}
+
+/// One line on stderr per old key name that was read under its new name.
+fn warn_deprecations(notes: &[gastrosim::scenario::Deprecation]) {
+    for d in notes {
+        tracing::warn!("{d}");
     }
 }
 
@@ -760,7 +769,9 @@ fn cell_cmd(model: &str, out: &std::path::Path, set: &[String]) -> Result<(), Fa
                 "--model {model}: unknown cell model (available: smooth-muscle, hh1952, nagumo)"
             ))
         })?;
-    let spec = gastrosim::scenario::CellScenario::new(kind, set).map_err(|e| bad(e.to_string()))?;
+    let (spec, deprecations) =
+        gastrosim::scenario::CellScenario::read(kind, set).map_err(|e| bad(e.to_string()))?;
+    warn_deprecations(&deprecations);
     let trace = gastrosim::run::run_cell(&spec, out).map_err(|e| Failure {
         code: e.exit_code(),
         msg: e.to_string(),

@@ -128,12 +128,12 @@ fn run_cylinder_writes_every_output() {
     assert_eq!(s["status"], "complete");
     for key in [
         "scenario",
-        "t_end",
+        "t_end_s",
         "steps",
         "wall_s",
         "node_steps_per_s",
-        "pressure_kpa",
-        "volume_ml",
+        "pressure_kPa",
+        "volume_mL",
         "wrinkled_fraction",
         "equilibrium_residual",
         "fields",
@@ -142,9 +142,9 @@ fn run_cylinder_writes_every_output() {
         assert!(!s[key].is_null(), "summary.json lacks {key}");
     }
     assert!(s["equilibrium_residual"].as_f64().unwrap() < 1e-6);
-    assert!((s["pressure_kpa"].as_f64().unwrap() - 0.1).abs() < 1e-12);
+    assert!((s["pressure_kPa"].as_f64().unwrap() - 0.1).abs() < 1e-12);
     for field in [
-        "lambda_c", "lambda_l", "T_c", "T_l", "t_c", "t_l", "wrinkled",
+        "lambda_c", "lambda_l", "T_c", "T_l", "Tcur_c", "Tcur_l", "wrinkled",
     ] {
         let st = &s["fields"][field];
         assert!(
@@ -176,12 +176,12 @@ fn scenarios_and_check() {
         "--scenario",
         "inflation",
         "--set",
-        "pressure.p_kpa=0.3",
+        "pressure.p_kPa=0.3",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(
-        s.contains("p_kpa = 0.3") && s.contains("# ok: 64 × 64 grid"),
+        s.contains("p_kPa = 0.3") && s.contains("# ok: 64 × 64 grid"),
         "{s}"
     );
     // Every built-in scenario checks, the frozen-surface ones (no mechanics) included, and
@@ -206,10 +206,85 @@ fn scenarios_and_check() {
             "--scenario",
             "waves",
             "--set",
-            "pacemaker=[{layer='circular', at_deg_cm=[0.0, 999.0], amplitude_ua_per_cm2=30.0, duration_ms=5.0}]",
+            "pacemaker=[{layer='circular', at_deg_cm=[0.0, 999.0], amplitude_uA_per_cm2=30.0, duration_ms=5.0}]",
         ],
         "outside the surface",
     );
+}
+
+/// A scenario file of release 0.1 (old key names, in the file and in `--set`, inline tables
+/// included) is read under the new names, with one warning per old name; both names of one
+/// key are refused.
+#[test]
+fn old_key_names_are_read_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/cylinder.toml"),
+    )
+    .unwrap()
+    .replace("p_kPa", "p_kpa");
+    assert!(
+        text.contains("p_kpa ="),
+        "the cylinder scenario sets the pressure"
+    );
+    let file = write(dir.path(), "old.toml", &text);
+    let o = run(&["check", &file, "--set", "material.k_mn_s_per_cm=3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("p_kPa = ") && out.contains("k_mN_s_per_cm = 3"),
+        "{out}"
+    );
+    assert!(!out.contains("p_kpa") && !out.contains("k_mn_s"), "{out}");
+    let mut err = stderr(&o);
+    let o = run(&[
+        "check",
+        "--scenario",
+        "waves",
+        "--set",
+        "pacemaker=[{layer='circular', at_deg_cm=[0.0, 10.0], radius_cm=3.0, amplitude_ua_per_cm2=30.0, duration_ms=5.0}]",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("amplitude_uA_per_cm2 = 30") && !out.contains("_ua_"),
+        "{out}"
+    );
+    err += &stderr(&o);
+    for (old, new) in [
+        ("pressure.p_kpa", "pressure.p_kPa"),
+        ("material.k_mn_s_per_cm", "material.k_mN_s_per_cm"),
+        (
+            "pacemaker[0].amplitude_ua_per_cm2",
+            "pacemaker[0].amplitude_uA_per_cm2",
+        ),
+    ] {
+        assert!(
+            err.contains(&format!("`{old}` is the old name of `{new}`")),
+            "{old}: {err}"
+        );
+    }
+    let both = write(
+        dir.path(),
+        "both.toml",
+        &text.replace("p_kpa =", "p_kPa = 0.1\np_kpa ="),
+    );
+    expect_bad_input(&["check", &both], "p_kpa");
+    // The cell's stimulus keys too.
+    let o = run(&[
+        "cell",
+        "--out",
+        dir.path().join("cell").to_str().unwrap(),
+        "--set",
+        "stimulus.amplitude=25",
+        "--set",
+        "t_end_ms=20",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o)
+        .contains("`stimulus.amplitude` is the old name of `stimulus.amplitude_uA_per_cm2`"));
+    let toml = std::fs::read_to_string(dir.path().join("cell/cell.toml")).unwrap();
+    assert!(toml.contains("amplitude_uA_per_cm2 = 25"), "{toml}");
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> String {
@@ -227,7 +302,7 @@ fn bad_input_gets_one_line_and_exit_code_2() {
         (vec!["run".into(), write(dir.path(), "b.toml", &format!("{cyl}[material]\nbogus = 1\n"))], "unknown field `bogus`"),
         (vec!["run".into(), write(dir.path(), "c.toml", &format!("{cyl}[material]\nc1 = \"five\"\n"))], "c1"),
         (vec!["run".into(), write(dir.path(), "d.toml", &format!("{cyl}[material]\nc2 = -1.0\n"))], "material.c2 = -1"),
-        (vec!["run".into(), write(dir.path(), "e.toml", &format!("{cyl}[pressure]\np_kpa = nan\n"))], "pressure.p_kpa = NaN"),
+        (vec!["run".into(), write(dir.path(), "e.toml", &format!("{cyl}[pressure]\np_kpa = nan\n"))], "pressure.p_kPa = NaN"),
         (vec!["run".into(), write(dir.path(), "f.toml", &format!("{cyl}[grid]\naround = 4\n"))], "grid.around = 4"),
         (vec!["run".into(), write(dir.path(), "g.toml", &format!("{cyl}[time]\ndt_s = 1.0\n"))], "stability limit"),
         (vec!["run".into(), write(dir.path(), "h.toml", "name = \"h\"\n[geometry]\nkind = \"sphere\"\nradius_cm = 1.0\nopening_radius_cm = 2.0\n")], "geometry.opening_radius_cm = 2"),
@@ -268,7 +343,7 @@ fn a_run_that_goes_non_finite_fails_with_exit_1_and_says_where() {
     let o = out.to_str().unwrap();
     let base = ["run", "--scenario", "cylinder", "--out", o];
     let sets = [
-        "pressure.p_kpa=0.5",
+        "pressure.p_kPa=0.5",
         "pressure.ramp_s=0",
         "time.dt_s=3.0e-3",
         "output.maps=false",
@@ -304,7 +379,7 @@ fn electrical_run_writes_probes_activation_and_frames() {
     let csv = std::fs::read_to_string(out.join("probes.csv")).unwrap();
     let header = csv.lines().next().unwrap();
     assert!(
-        header.starts_with("t (s),cardia.phi_c (mV),cardia.ca_c (uM),cardia.phi_l (mV)"),
+        header.starts_with("t (s),cardia.phi_c (mV),cardia.ca_c (µM),cardia.phi_l (mV)"),
         "{header}"
     );
     assert!(csv.lines().count() > 5);
@@ -334,9 +409,9 @@ fn electrical_run_writes_probes_activation_and_frames() {
 fn bad_electrical_input_gets_one_line_and_exit_code_2() {
     let cases: &[(&[&str], &str)] = &[
         (&["--set", "electro.model=\"fitzhugh\""], "fitzhugh"),
-        (&["--set", "pacemaker=[{layer='circular', at_deg_cm=[0.0, 999.0], amplitude_ua_per_cm2=30.0, duration_ms=5.0}]"], "outside the surface"),
-        (&["--set", "pacemaker=[{layer='circular', region='nowhere', amplitude_ua_per_cm2=30.0, duration_ms=5.0}]"], "is not a region"),
-        (&["--set", "pacemaker=[{layer='circular', node=[99, 0], amplitude_ua_per_cm2=30.0, duration_ms=5.0}]"], "outside the 64 × 64 grid"),
+        (&["--set", "pacemaker=[{layer='circular', at_deg_cm=[0.0, 999.0], amplitude_uA_per_cm2=30.0, duration_ms=5.0}]"], "outside the surface"),
+        (&["--set", "pacemaker=[{layer='circular', region='nowhere', amplitude_uA_per_cm2=30.0, duration_ms=5.0}]"], "is not a region"),
+        (&["--set", "pacemaker=[{layer='circular', node=[99, 0], amplitude_uA_per_cm2=30.0, duration_ms=5.0}]"], "outside the 64 × 64 grid"),
         (&["--set", "time.mode=relax"], "time.mode"),
         (&["--set", "electro.circular.sigma_i_along_mS=-1"], "electro.circular.sigma_i_along_mS = -1"),
         (&["--set", "electro.dt_ms=100"], "electro.dt_ms = 100"),
@@ -424,7 +499,7 @@ fn electromechanical_run_writes_coupled_outputs() {
     let header = header.lines().next().unwrap().to_string();
     for col in [
         "pacemaker.phi_c (mV)",
-        "pacemaker.ca_l (uM)",
+        "pacemaker.ca_l (µM)",
         "pacemaker.Ta_c (mN/cm)",
         "pacemaker.lambda_l (1)",
         "pacemaker.T_c (mN/cm)",
@@ -453,8 +528,8 @@ fn electromechanical_run_writes_coupled_outputs() {
         "fig1_lambda_c_map.png",
         "fig1_T_c_3d.png",
         "fig1_T_l_map.png",
-        "fig2_phi_c_t0.02s_3d.png",
-        "fig2_phi_l_t0.02s_map.png",
+        "fig2_phi_c_t_0.020s_3d.png",
+        "fig2_phi_l_t_0.020s_map.png",
         "probes.png",
         "animation.gif",
     ] {
@@ -507,7 +582,7 @@ fn a_coupled_run_that_goes_non_finite_fails_with_exit_1_and_says_where() {
         "output.vtk=false",
         "output.maps=false",
         "output.figures=false",
-        "pacemaker=[{layer='circular', at_deg_cm=[0.0, 10.0], radius_cm=3.0, amplitude_ua_per_cm2=1e300, duration_ms=5.0}]",
+        "pacemaker=[{layer='circular', at_deg_cm=[0.0, 10.0], radius_cm=3.0, amplitude_uA_per_cm2=1e300, duration_ms=5.0}]",
         // Outside the plausible range on purpose: this tests the watchdog.
         "validation.plausible_ranges=false",
     ];
@@ -547,8 +622,8 @@ fn bad_electromechanical_input_gets_one_line_and_exit_code_2() {
             "must not decrease",
         ),
         (
-            &["--set", "active.ca_max_um=0.05"],
-            "active.ca_max_um = 0.05",
+            &["--set", "active.ca_max_uM=0.05"],
+            "active.ca_max_uM = 0.05",
         ),
         (
             &["--set", "active.length_tension_width=-1"],

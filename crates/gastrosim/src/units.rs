@@ -7,7 +7,7 @@
 //! - areal density: 1e-4 g/cm²,
 //! - viscosity k of eq 1: mN·ms/cm.
 //!
-//! Scenario files carry the unit in the key name (`p_kpa`, `t_end_s`, `radius_cm`, …); each
+//! Scenario files carry the unit in the key name (`p_kPa`, `t_end_s`, `radius_cm`, …); each
 //! conversion below is the only place that knows the factor.
 
 /// kPa → mN/cm² (1 kPa = 1000 N/m² = 100 mN/cm²).

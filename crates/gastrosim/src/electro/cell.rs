@@ -97,7 +97,7 @@ pub const MAX_CURRENTS: usize = 8;
 /// Implementors are plain parameter holders (`Clone + Send + Sync`), shared by all threads
 /// of a tissue stepper. All methods are pure functions of their arguments.
 pub trait CellModel: Sync + Send + Clone {
-    /// A short identifier (e.g. `"smooth_muscle"`, `"hh1952"`).
+    /// A short identifier (e.g. `"smooth-muscle"`, `"hh1952"`: the value of `model`).
     fn name(&self) -> &'static str;
 
     /// Number of state variables (≤ [`MAX_STATE`]); state 0 is the membrane potential φ (mV).
@@ -107,7 +107,7 @@ pub trait CellModel: Sync + Send + Clone {
     /// (length [`CellModel::n_state`]).
     fn state_names(&self) -> &'static [&'static str];
 
-    /// Units of the state variables, e.g. `["mV", "1", "1", "1", "1", "uM"]`.
+    /// Units of the state variables, e.g. `["mV", "1", "1", "1", "1", "µM"]`.
     fn state_units(&self) -> &'static [&'static str];
 
     /// The stable resting state (each model documents how it is found). Entries beyond

@@ -49,6 +49,7 @@ pub struct Hh1952Params {
     pub e_l: f64,
     /// Temperature (°C); rates scale by 3^((T − 6.3)/10). Default 18.5 (the temperature
     /// of the published 18.8 m/s conduction velocity, docs/paper-notes.md §6).
+    #[serde(rename = "temperature_degC")]
     pub temperature_c: f64,
 }
 
@@ -76,7 +77,7 @@ impl Hh1952Params {
             .within("e_na", self.e_na, -200.0, 200.0, " mV")
             .within("e_k", self.e_k, -200.0, 200.0, " mV")
             .within("e_l", self.e_l, -200.0, 200.0, " mV")
-            .within("temperature_c", self.temperature_c, -10.0, 50.0, " °C");
+            .within("temperature_degC", self.temperature_c, -10.0, 50.0, " °C");
         c.finish()
     }
 }
@@ -506,7 +507,7 @@ mod tests {
 
     #[test]
     fn params_serde_and_validation() {
-        let p: Hh1952Params = serde_json::from_str(r#"{"temperature_c": 6.3}"#).unwrap();
+        let p: Hh1952Params = serde_json::from_str(r#"{"temperature_degC": 6.3}"#).unwrap();
         assert_eq!(
             p,
             Hh1952Params {
@@ -525,7 +526,7 @@ mod tests {
         let e = bad.validate().unwrap_err().to_string();
         assert!(e.contains("g_l = -0.3: must be > 0"), "{e}");
         assert!(
-            e.contains("temperature_c = 80: must be in [−10, 50] °C"),
+            e.contains("temperature_degC = 80: must be in [−10, 50] °C"),
             "{e}"
         );
         assert!(Hh1952::new(bad).is_err());

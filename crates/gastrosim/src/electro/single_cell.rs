@@ -15,14 +15,18 @@ use crate::params::{Checks, ParamErrors};
 #[serde(default, deny_unknown_fields)]
 pub struct StimulusTrain {
     /// Current density of each pulse (µA/cm², positive depolarises).
+    #[serde(rename = "amplitude_uA_per_cm2")]
     pub amplitude: f64,
     /// Duration of each pulse (ms).
+    #[serde(rename = "duration_ms")]
     pub duration: f64,
     /// Number of pulses.
     pub count: u32,
     /// Period of the train, onset to onset (ms); must be ≥ `duration` when `count > 1`.
+    #[serde(rename = "period_ms")]
     pub period: f64,
     /// Onset of the first pulse (ms).
+    #[serde(rename = "start_ms")]
     pub start: f64,
 }
 
@@ -54,20 +58,30 @@ impl StimulusTrain {
     /// Check the fields: each failure names the field, its value and the allowed range.
     pub fn validate(&self) -> Result<(), ParamErrors> {
         let mut c = Checks::new();
-        c.require("amplitude", self.amplitude, true, "must be finite (µA/cm²)")
-            .require(
-                "duration",
-                self.duration,
-                self.duration > 0.0,
-                "must be > 0 (ms)",
-            )
-            .require("start", self.start, self.start >= 0.0, "must be ≥ 0 (ms)")
-            .require(
-                "period",
-                self.period,
-                self.count <= 1 || self.period >= self.duration,
-                &format!("must be ≥ duration = {} (ms)", self.duration),
-            );
+        c.require(
+            "amplitude_uA_per_cm2",
+            self.amplitude,
+            true,
+            "must be finite (µA/cm²)",
+        )
+        .require(
+            "duration_ms",
+            self.duration,
+            self.duration > 0.0,
+            "must be > 0 (ms)",
+        )
+        .require(
+            "start_ms",
+            self.start,
+            self.start >= 0.0,
+            "must be ≥ 0 (ms)",
+        )
+        .require(
+            "period_ms",
+            self.period,
+            self.count <= 1 || self.period >= self.duration,
+            &format!("must be ≥ duration_ms = {} (ms)", self.duration),
+        );
         c.finish()
     }
 
@@ -498,7 +512,7 @@ mod tests {
             .validate()
             .unwrap_err()
             .to_string()
-            .starts_with("period = 5"));
+            .starts_with("period_ms = 5"));
     }
 
     #[test]

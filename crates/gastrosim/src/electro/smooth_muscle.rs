@@ -368,7 +368,7 @@ impl SmoothMuscle {
     fn compute_rest(&self) -> Result<[f64; MAX_STATE], CellError> {
         let i_ss = |phi: f64| self.i_ion(&self.steady_state_at(phi));
         let phi = find_rest(i_ss, -120.0, 0.0, 0.25).ok_or(CellError::NoRest {
-            model: "smooth_muscle",
+            model: "smooth-muscle",
             lo: -120.0,
             hi: 0.0,
         })?;
@@ -400,7 +400,7 @@ impl Default for SmoothMuscle {
 
 impl CellModel for SmoothMuscle {
     fn name(&self) -> &'static str {
-        "smooth_muscle"
+        "smooth-muscle"
     }
     fn n_state(&self) -> usize {
         6
@@ -409,7 +409,7 @@ impl CellModel for SmoothMuscle {
         &["phi", "m", "h", "n", "z", "ca"]
     }
     fn state_units(&self) -> &'static [&'static str] {
-        &["mV", "1", "1", "1", "1", "uM"]
+        &["mV", "1", "1", "1", "1", "µM"]
     }
     fn resting_state(&self) -> [f64; MAX_STATE] {
         self.rest

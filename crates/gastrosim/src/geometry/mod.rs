@@ -53,6 +53,39 @@ pub struct ReferenceSurface {
     /// Unit axis of each end ring (start, end), pointing from the start to the end of the
     /// tube: the direction a sliding end ring may move along.
     pub end_axis: [V3; 2],
+    /// The coordinates and ends in words, for figures.
+    pub words: SurfaceWords,
+}
+
+/// A surface's coordinates and end rings in words: the stomach's anatomy, or the plain
+/// words of a cylinder, sphere or surface of revolution (`docs/naming.md`, rule 9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SurfaceWords {
+    /// Axis label of the angle around (deg).
+    pub around: &'static str,
+    /// Axis label of the distance along (cm).
+    pub along: &'static str,
+    /// Where the angle starts, for captions (`0° = …`).
+    pub angle_origin: &'static str,
+    /// The end rings (t = 0, t = 1).
+    pub ends: [&'static str; 2],
+}
+
+impl SurfaceWords {
+    /// The words of a surface without anatomy.
+    pub const PLAIN: Self = Self {
+        around: "angle from the start meridian (deg)",
+        along: "distance along the axis from the start ring (cm)",
+        angle_origin: "start meridian",
+        ends: ["start ring", "end ring"],
+    };
+    /// The stomach's words.
+    pub const STOMACH: Self = Self {
+        around: "angle from the greater curvature (deg)",
+        along: "distance along the centreline from the cardia (cm)",
+        angle_origin: "greater curvature",
+        ends: ["cardia", "pylorus"],
+    };
 }
 
 /// Errors found while building a reference surface.
@@ -97,6 +130,10 @@ pub trait SurfaceMap: Sync {
     /// Along-fraction in [0, 1] used to assign bands (defaults to `along_cm / along_cm(1)`).
     fn along_fraction(&self, t: f64) -> f64 {
         self.along_cm(t) / self.along_cm(1.0)
+    }
+    /// The coordinates and ends in words.
+    fn words(&self) -> SurfaceWords {
+        SurfaceWords::PLAIN
     }
     /// The surface on `grid` with the three regions `proximal`, `middle`, `distal`
     /// ([`build`] with [`thirds`] and no sides).
@@ -194,6 +231,7 @@ pub fn build<M: SurfaceMap>(
         region,
         region_names,
         end_axis,
+        words: map.words(),
     };
     surf.check_orientation()?;
     Ok(surf)

@@ -118,6 +118,9 @@ impl StomachShape {
 }
 
 impl SurfaceMap for StomachShape {
+    fn words(&self) -> super::SurfaceWords {
+        super::SurfaceWords::STOMACH
+    }
     fn point(&self, theta: f64, t: f64) -> V3 {
         let u = t.clamp(0.0, 1.0) * self.total;
         let (_, n) = self.frame(u);

@@ -26,8 +26,10 @@ pub struct ActiveLaw {
     /// c11 (mN/cm per µM).
     pub c11: f64,
     /// Threshold below which there is no active force (µM).
+    #[serde(rename = "ca_min_uM")]
     pub ca_min_um: f64,
     /// Saturation above which the force is maximal (µM).
+    #[serde(rename = "ca_max_uM")]
     pub ca_max_um: f64,
     /// Optional length–tension factor `max(0, 1 − ((λ − λ_opt)/width)²)` on the fibre
     /// stretch; `0` (the default) switches it off. Width of the parabola (1).
@@ -165,10 +167,10 @@ impl ActiveLaw {
             c.require(k, v, true, "must be finite");
         }
         c.require(
-            "ca_max_um",
+            "ca_max_uM",
             self.ca_max_um,
             self.ca_min_um >= 0.0 && self.ca_max_um > self.ca_min_um,
-            &format!("must be finite and > ca_min_um = {} ≥ 0", self.ca_min_um),
+            &format!("must be finite and > ca_min_uM = {} ≥ 0", self.ca_min_um),
         )
         .require(
             "length_tension_width",

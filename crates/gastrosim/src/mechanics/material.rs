@@ -106,6 +106,7 @@ pub struct MaterialParams {
     /// Areal density ρ0 = ρh (g/cm²); converted to internal units where the membrane is built.
     pub rho0_g_per_cm2: f64,
     /// Viscosity k of eq 1 (mN·s/cm); converted to internal units where the membrane is built.
+    #[serde(rename = "k_mN_s_per_cm")]
     pub k_mn_s_per_cm: f64,
     /// Wall thickness for the bending stiffness (cm; [`super::bending`]); 0 = none, the
     /// paper's pure membrane.
@@ -159,7 +160,7 @@ impl MaterialParams {
                 "must be finite and > 0",
             )
             .require(
-                "k_mn_s_per_cm",
+                "k_mN_s_per_cm",
                 self.k_mn_s_per_cm,
                 self.k_mn_s_per_cm >= 0.0,
                 "must be finite and ≥ 0",

@@ -195,7 +195,7 @@ mod tests {
             "grid.along=19",
             "material.law=neo-hookean",
         ];
-        let more = ["material.wrinkling=none", "pressure.p_kpa=0.03"];
+        let more = ["material.wrinkling=none", "pressure.p_kPa=0.03"];
         let o: Vec<&str> = o.into_iter().chain(more).collect();
         let scn = crate::verify::fixtures::scenario(crate::verify::fixtures::TUBE, &o).unwrap();
         let (_, _, rest) = crate::run::setup(&scn).unwrap();

@@ -77,15 +77,15 @@ pub fn mechanics_fields(nf: &NodeFields, x0: &[V3], x: &[V3]) -> Vec<Field> {
             values: nf.t_nom_l.clone(),
         },
         Field {
-            name: "t_c",
+            name: "Tcur_c",
             unit: "mN/cm",
-            title: "Circumferential force t_c (per current length)",
+            title: "Circumferential force Tcur_c (per current length)",
             values: nf.t_cur_c.clone(),
         },
         Field {
-            name: "t_l",
+            name: "Tcur_l",
             unit: "mN/cm",
-            title: "Longitudinal force t_l (per current length)",
+            title: "Longitudinal force Tcur_l (per current length)",
             values: nf.t_cur_l.clone(),
         },
         Field {
@@ -187,9 +187,13 @@ pub fn electro_fields(tissue: &Tissue<Cell>) -> Vec<Field> {
         }
         out.push(Field {
             name: n.act,
-            unit: "ms",
+            unit: "s",
             title: n.act_title,
-            values: layer.activation_times().to_vec(),
+            values: layer
+                .activation_times()
+                .iter()
+                .map(|&t| crate::units::to_seconds(t))
+                .collect(),
         });
     }
     out
@@ -233,9 +237,7 @@ pub(crate) fn layer_quantities(tissue: &Tissue<Cell>, with_active: bool) -> Vec<
         let n = layer_names(layer.kind());
         q.push(Quantity::new(n.phi, phi_unit(layer.model())));
         if layer.variable_index("ca").is_some() {
-            // CSV headers spell units in ASCII (`uM`, as `cell.csv`); fields, JSON and
-            // figures use `µM`.
-            q.push(Quantity::new(n.ca, "uM"));
+            q.push(Quantity::new(n.ca, "µM"));
         }
         if with_active {
             q.push(Quantity::new(n.ta, "mN/cm"));

@@ -25,6 +25,7 @@ pub struct Summary {
     #[serde(default)]
     pub gastrosim_version: String,
     /// Simulated end time (s).
+    #[serde(rename = "t_end_s", alias = "t_end")]
     pub t_end: f64,
     /// Steps taken.
     pub steps: u64,
@@ -33,10 +34,13 @@ pub struct Summary {
     /// Node updates per wall second (nodes × layers × steps / wall time of the loop).
     pub node_steps_per_s: f64,
     /// Final pressure (kPa).
+    #[serde(rename = "pressure_kPa", alias = "pressure_kpa")]
     pub pressure_kpa: f64,
     /// Final enclosed volume (mL), caps included.
+    #[serde(rename = "volume_mL", alias = "volume_ml")]
     pub volume_ml: f64,
     /// Reference enclosed volume (mL).
+    #[serde(rename = "reference_volume_mL", alias = "reference_volume_ml")]
     pub reference_volume_ml: f64,
     /// Reference-area fraction of wrinkled quadrature corners.
     pub wrinkled_fraction: f64,
@@ -112,8 +116,10 @@ pub struct CouplingSummary {
     /// Equilibrium residual reached by the inflation.
     pub inflation_residual: f64,
     /// Volume at the end of the inflation (mL).
+    #[serde(rename = "inflated_volume_mL", alias = "inflated_volume_ml")]
     pub inflated_volume_ml: f64,
     /// Pressure at the end of the inflation (kPa).
+    #[serde(rename = "inflated_pressure_kPa", alias = "inflated_pressure_kpa")]
     pub inflated_pressure_kpa: f64,
     /// Mechanics step (ms).
     pub dt_mech_ms: f64,
@@ -130,6 +136,7 @@ pub struct CouplingSummary {
     /// Mechanics steps taken.
     pub mech_steps: u64,
     /// Largest active forces reached `[T^a_c, T^a_l]` (mN/cm).
+    #[serde(rename = "max_active_mN_per_cm", alias = "max_active_mn_per_cm")]
     pub max_active_mn_per_cm: [f64; 2],
     /// Energy budget of the coupled phase (mN·cm).
     pub budget: Budget,
@@ -146,9 +153,9 @@ pub struct CouplingSummary {
 pub const COUPLING_UNITS: &[(&str, &str)] = &[
     ("coupling.dt_mech_ms", "ms"),
     ("coupling.mech_limit_ms", "ms"),
-    ("coupling.inflated_volume_ml", "mL"),
-    ("coupling.inflated_pressure_kpa", "kPa"),
-    ("coupling.max_active_mn_per_cm", "mN/cm"),
+    ("coupling.inflated_volume_mL", "mL"),
+    ("coupling.inflated_pressure_kPa", "kPa"),
+    ("coupling.max_active_mN_per_cm", "mN/cm"),
     ("coupling.budget", "mN·cm (= 10 µJ)"),
     ("coupling.energy_change", "mN·cm"),
 ];
@@ -156,12 +163,12 @@ pub const COUPLING_UNITS: &[(&str, &str)] = &[
 /// The name and unit of a summary entry.
 fn key_unit(k: SummaryKey) -> (&'static str, &'static str) {
     match k {
-        SummaryKey::TEnd => ("t_end", "s"),
+        SummaryKey::TEnd => ("t_end_s", "s"),
         SummaryKey::Wall => ("wall_s", "s"),
         SummaryKey::NodeSteps => ("node_steps_per_s", "1/s"),
-        SummaryKey::Pressure => ("pressure_kpa", "kPa"),
-        SummaryKey::Volume => ("volume_ml", "mL"),
-        SummaryKey::ReferenceVolume => ("reference_volume_ml", "mL"),
+        SummaryKey::Pressure => ("pressure_kPa", "kPa"),
+        SummaryKey::Volume => ("volume_mL", "mL"),
+        SummaryKey::ReferenceVolume => ("reference_volume_mL", "mL"),
         SummaryKey::Wrinkled => ("wrinkled_fraction", "1"),
         SummaryKey::Residual => ("equilibrium_residual", "1"),
         SummaryKey::Dt => ("dt_s", "s"),

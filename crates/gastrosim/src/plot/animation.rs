@@ -34,6 +34,7 @@ pub fn write_animation_gif(
     times_s: &[f64],
     panels: &[AnimPanel],
     delay_ms: u32,
+    axes_caption: &str,
 ) -> Result<(), PlotError> {
     ensure_font()?;
     let (pw, ph) = (240usize, 280usize);
@@ -51,6 +52,7 @@ pub fn write_animation_gif(
             panels,
             delay_ms,
             size,
+            axes_caption,
         )
     })
 }
@@ -66,6 +68,7 @@ fn draw_animation(
     panels: &[AnimPanel],
     delay_ms: u32,
     size: (u32, u32),
+    axes_caption: &str,
 ) -> Result<(), PlotError> {
     let (pw, ph) = (240usize, 280usize);
     let root = BitMapBackend::gif(path, size, delay_ms)
@@ -139,7 +142,7 @@ fn draw_animation(
         }
         put_text(
             &root,
-            "around: 0° (greater curvature) → 360°; along: cardia (top) → pylorus",
+            axes_caption,
             (size.0 as i32 / 2, size.1 as i32 - 12),
             12,
             RGBColor(90, 90, 90),

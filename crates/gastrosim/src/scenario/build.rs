@@ -246,20 +246,9 @@ impl Scenario {
                 },
                 start: p.start_ms,
             };
-            train.validate().map_err(|m| {
-                // The train's fields are the table's keys without their units.
-                let mut m = m;
-                for e in &mut m.0 {
-                    e.key = match e.key.as_str() {
-                        "amplitude" => "amplitude_ua_per_cm2".into(),
-                        "duration" => "duration_ms".into(),
-                        "period" => "period_ms".into(),
-                        "start" => "start_ms".into(),
-                        other => other.into(),
-                    };
-                }
-                param_error(&format!("pacemaker[{k}]"), &m)
-            })?;
+            train
+                .validate()
+                .map_err(|m| param_error(&format!("pacemaker[{k}]"), &m))?;
             pacemakers.push(Pacemaker {
                 layer,
                 nodes,

@@ -1,5 +1,6 @@
 //! The single-cell run of `gastrosim cell`: a model, its parameters and a stimulus train.
 
+use super::deprecated::{as_typed, rename_overrides, Deprecation, CELL_RENAMES};
 use super::error::{finite_gt, invalid, param_error};
 use super::schema::CellKind;
 use super::{apply_override, ScenarioError};
@@ -56,6 +57,21 @@ impl Default for CellScenario {
 impl CellScenario {
     /// Defaults for a model, with `key=value` overrides.
     pub fn new(model: CellKind, overrides: &[String]) -> Result<Self, ScenarioError> {
+        Self::read(model, overrides).map(|(s, _)| s)
+    }
+
+    /// As [`CellScenario::new`], and say which old key names the overrides used.
+    pub fn read(
+        model: CellKind,
+        overrides: &[String],
+    ) -> Result<(Self, Vec<Deprecation>), ScenarioError> {
+        let (renamed, deprecations) = rename_overrides(overrides, CELL_RENAMES);
+        Self::read_renamed(model, &renamed)
+            .map(|s| (s, deprecations))
+            .map_err(|e| as_typed(e, overrides, &renamed))
+    }
+
+    fn read_renamed(model: CellKind, overrides: &[String]) -> Result<Self, ScenarioError> {
         let mut base = Self {
             model,
             ..Self::default()
@@ -159,7 +175,7 @@ impl CellScenario {
                 "dt_ms",
                 self.dt_ms,
                 format!(
-                    "must be ≤ stimulus.duration = {} ms, or the stimulus falls between steps",
+                    "must be ≤ stimulus.duration_ms = {} ms, or the stimulus falls between steps",
                     st.duration
                 ),
             ));

@@ -122,7 +122,7 @@ fn mutate(text: &str, rng: &mut Rng) -> String {
                 "bogus = 1",
                 "[nosuch]",
                 "[[probe]]\nname = \"f\"\nat_deg_cm = [0.0, 1.0]",
-                "[[pacemaker]]\nlayer = \"circular\"\nat_deg_cm = [0.0, 1.0]\namplitude_ua_per_cm2 = 1.0\nduration_ms = 1.0",
+                "[[pacemaker]]\nlayer = \"circular\"\nat_deg_cm = [0.0, 1.0]\namplitude_uA_per_cm2 = 1.0\nduration_ms = 1.0",
                 "[electro]",
                 "[grid]\nspacing_cm = 0.5",
             ];

@@ -6,6 +6,7 @@
 //! | [`schema`] | the serde types of every table, with their defaults |
 //! | `parse.rs` | TOML text (a file or a built-in) → [`Scenario`], and back |
 //! | `overrides.rs` | `--set key.path=value` |
+//! | `deprecated.rs` | the old key names, read under their new names with a note |
 //! | `validate.rs` | every value against its allowed range |
 //! | `build.rs` | the physics objects (surface, membrane, cell, tissue, probes), in internal units |
 //! | `error.rs` | [`ScenarioError`], naming the key, the value and what is allowed |
@@ -18,13 +19,14 @@
 //! the physics module's own struct: it owns its defaults and its validation, which reports
 //! field names that this module prefixes with the table. Run-control tables (`[grid]`,
 //! `[time]`, `[output]`, …) are this module's types. Nothing is mirrored field by field.
-//! Every dimensional key carries its unit in its name (`p_kpa`, `t_end_s`, `radius_cm`, …);
+//! Every dimensional key carries its unit in its name (`p_kPa`, `t_end_s`, `radius_cm`, …, `docs/naming.md`);
 //! material and cell constants use the paper's names with the units listed in
 //! `docs/parameters.md`.
 
 mod build;
 mod builtins;
 mod cell;
+mod deprecated;
 mod error;
 #[cfg(test)]
 mod fuzz;
@@ -36,9 +38,11 @@ mod validate;
 
 pub use builtins::{BUILTINS, DEFAULT_SCENARIO};
 pub use cell::CellScenario;
+pub use deprecated::Deprecation;
 pub(crate) use error::invalid;
 pub use error::ScenarioError;
 pub use overrides::apply_override;
+pub use parse::ReadScenario;
 pub use schema::{
     BandSpec, BoundarySpec, CellKind, ElectroSpec, EndKind, GeometryKind, GeometrySpec, GridSpec,
     LayerSpec, Location, OutputSpec, PacemakerSpec, PressureKind, PressureSpec, ProbeSpec,
@@ -66,8 +70,8 @@ mod tests {
         assert!(e.to_string().contains("bogus"), "{e}");
         let e = Scenario::builtin("cylinder", &["grid.around=3".into()]).unwrap_err();
         assert!(e.to_string().contains("grid.around = 3"), "{e}");
-        let e = Scenario::builtin("cylinder", &["pressure.p_kpa=\"high\"".into()]).unwrap_err();
-        assert!(e.to_string().contains("p_kpa"), "{e}");
+        let e = Scenario::builtin("cylinder", &["pressure.p_kPa=\"high\"".into()]).unwrap_err();
+        assert!(e.to_string().contains("p_kPa"), "{e}");
         let e = Scenario::builtin("cylinder", &["time.dt_s=nan".into()]).unwrap_err();
         assert!(e.to_string().contains("time.dt_s"), "{e}");
         let e = Scenario::from_toml("name = \"x\"\n[geometry]\nkind = \"cylinder\"\n", None, &[])

@@ -72,21 +72,21 @@ pub const PLAUSIBLE: &[Range] = &[
         "ρ·h of a wall of 0.1 mm to 1 m of water",
     ),
     r(
-        "material.k_mn_s_per_cm",
+        "material.k_mN_s_per_cm",
         0.0,
         1e6,
         "mN·s/cm",
         "relaxation times k/E up to 10⁴ s",
     ),
     r(
-        "pressure.p_kpa",
+        "pressure.p_kPa",
         0.0,
         100.0,
         "kPa",
         "100 kPa is one atmosphere above ambient (the paper's §5.1 quotes 20)",
     ),
     r(
-        "pressure.v0_ml",
+        "pressure.v0_mL",
         1e-3,
         1e5,
         "mL",
@@ -267,7 +267,7 @@ pub const PLAUSIBLE: &[Range] = &[
     r("electro.hh1952.e_k", -500.0, 500.0, "mV", GATE),
     r("electro.hh1952.e_l", -500.0, 500.0, "mV", GATE),
     r(
-        "electro.hh1952.temperature_c",
+        "electro.hh1952.temperature_degC",
         -50.0,
         60.0,
         "°C",
@@ -308,8 +308,8 @@ pub const PLAUSIBLE: &[Range] = &[
         "mN/cm (per µM^k)",
         "a coefficient of the quartic active law (≈ 1–50)",
     ),
-    r("active.ca_min_um", 0.0, 1e4, "µM", "calcium concentrations"),
-    r("active.ca_max_um", 0.0, 1e4, "µM", "calcium concentrations"),
+    r("active.ca_min_uM", 0.0, 1e4, "µM", "calcium concentrations"),
+    r("active.ca_max_uM", 0.0, 1e4, "µM", "calcium concentrations"),
     r("active.lambda_opt", 0.1, 10.0, "1", "a stretch"),
     r(
         "active.length_tension_width",
@@ -320,7 +320,7 @@ pub const PLAUSIBLE: &[Range] = &[
     ),
     r("pacemaker[].radius_cm", 0.0, 100.0, "cm", STOMACH),
     r(
-        "pacemaker[].amplitude_ua_per_cm2",
+        "pacemaker[].amplitude_uA_per_cm2",
         -1e5,
         1e5,
         "µA/cm²",
@@ -446,7 +446,7 @@ mod tests {
     #[test]
     fn absurd_values_are_refused_with_the_key_and_the_range() {
         for (set, key) in [
-            ("pressure.p_kpa=1e308", "pressure.p_kpa"),
+            ("pressure.p_kPa=1e308", "pressure.p_kPa"),
             ("material.c1=1e308", "material.c1"),
             ("material.c14=1e308", "material.c14"),
             ("material.rho0_g_per_cm2=1e-300", "material.rho0_g_per_cm2"),

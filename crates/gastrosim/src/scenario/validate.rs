@@ -14,7 +14,7 @@ impl Scenario {
             .validate()
             .map_err(|e| param_error("material", &e))?;
         let p = &self.pressure;
-        finite_ge("pressure.p_kpa", p.p_kpa, 0.0)?;
+        finite_ge("pressure.p_kPa", p.p_kpa, 0.0)?;
         if !(p.gamma.is_finite() && p.gamma >= 1.0 && p.gamma <= 3.0) {
             return Err(invalid(
                 "pressure.gamma",
@@ -24,7 +24,7 @@ impl Scenario {
         }
         finite_ge("pressure.ramp_s", p.ramp_s, 0.0)?;
         if let Some(v) = p.v0_ml {
-            finite_gt("pressure.v0_ml", v, 0.0)?;
+            finite_gt("pressure.v0_mL", v, 0.0)?;
         }
         let g = &self.grid;
         if let Some(a) = g.around {
@@ -234,7 +234,7 @@ impl Scenario {
         if let Some(t) = e.activation_threshold_mv {
             finite("electro.activation_threshold_mv", t)?;
         }
-        finite_gt("electro.activation_rise_mv", e.activation_rise_mv, 0.0)?;
+        finite_gt("electro.activation_rise_mV", e.activation_rise_mv, 0.0)?;
         for (name, l) in [("circular", &e.circular), ("longitudinal", &e.longitudinal)] {
             for (k, v) in [
                 ("sigma_i_along_mS", l.sigma_i_along),
@@ -281,7 +281,7 @@ impl Scenario {
                 ));
             }
             finite_ge(&key("radius_cm"), p.radius_cm, 0.0)?;
-            finite(&key("amplitude_ua_per_cm2"), p.amplitude_ua_per_cm2)?;
+            finite(&key("amplitude_uA_per_cm2"), p.amplitude_ua_per_cm2)?;
             finite_gt(&key("duration_ms"), p.duration_ms, 0.0)?;
             finite_ge(&key("start_ms"), p.start_ms, 0.0)?;
             if p.count > 1 && !(p.period_ms.is_finite() && p.period_ms >= p.duration_ms) {

@@ -81,7 +81,7 @@ pub(crate) fn viscous_contraction() -> Result<(f64, [f64; 2], [f64; 2], usize), 
         &[
             "boundary.start=slide",
             "boundary.end=slide",
-            "material.k_mn_s_per_cm=1.0",
+            "material.k_mN_s_per_cm=1.0",
         ],
     )?;
     let inflated = relax(&scn)?;

@@ -31,7 +31,7 @@ around = 32
 along = 61
 [pressure]
 law = "constant"
-p_kpa = 0.1
+p_kPa = 0.1
 ramp_s = 0.1
 [time]
 mode = "relax"
@@ -165,7 +165,7 @@ around = 16
 along = 31
 [pressure]
 law = "adiabatic"
-p_kpa = 0.1
+p_kPa = 0.1
 ramp_s = 0.1
 [time]
 mode = "electromechanical"
@@ -182,7 +182,7 @@ maps = false
     );
     for layer in ["circular", "longitudinal"] {
         text.push_str(&format!(
-            "[[pacemaker]]\nlayer = \"{layer}\"\nat_deg_cm = [0.0, 3.0]\nradius_cm = 0.8\namplitude_ua_per_cm2 = 30.0\nduration_ms = 5.0\ncount = 2\nperiod_ms = 100.0\n"
+            "[[pacemaker]]\nlayer = \"{layer}\"\nat_deg_cm = [0.0, 3.0]\nradius_cm = 0.8\namplitude_uA_per_cm2 = 30.0\nduration_ms = 5.0\ncount = 2\nperiod_ms = 100.0\n"
         ));
     }
     scenario(&text, extra)

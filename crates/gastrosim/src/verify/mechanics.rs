@@ -169,7 +169,7 @@ pub(super) fn closed_tube(case: &str) -> Result<Vec<Check>, String> {
 }
 
 pub(super) fn neo_hookean_tube(case: &str) -> Result<Vec<Check>, String> {
-    let p = format!("pressure.p_kpa={}", 0.323626 * 10.0 / 100.0);
+    let p = format!("pressure.p_kPa={}", 0.323626 * 10.0 / 100.0);
     let (sim, _) = sliding_tube(&[
         "material.law=neo-hookean",
         "material.mu_h=10",

@@ -158,6 +158,10 @@ impl<'a> AnimationWriter<'a> {
             &self.t,
             &panels,
             150,
+            &format!(
+                "around: 0° ({}) → 360°; along: {} (top) → {}",
+                surf.words.angle_origin, surf.words.ends[0], surf.words.ends[1]
+            ),
         )
         .map_err(err(path))
     }

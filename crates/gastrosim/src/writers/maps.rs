@@ -26,7 +26,9 @@ pub fn write_maps(
         for f in fields {
             let path = dir.join(format!("{}.png", f.name));
             let mask = match (f.name, &wrinkled) {
-                ("T_c" | "T_l" | "t_c" | "t_l", Some(w)) if w.iter().any(|&b| b) => Some(&w[..]),
+                ("T_c" | "T_l" | "Tcur_c" | "Tcur_l", Some(w)) if w.iter().any(|&b| b) => {
+                    Some(&w[..])
+                }
                 _ => None,
             };
             let title = format!("{} [{}]", f.title, f.name);
@@ -56,9 +58,9 @@ pub(crate) fn envelope_spec<'a>(
         n2: surf.grid.n2,
         values: &f.values,
         s1: &surf.s1_deg,
-        s1_label: "angle from the greater curvature (deg)",
+        s1_label: surf.words.around,
         s2: &surf.s2_cm,
-        s2_label: "distance along the centreline from the start ring (cm)",
+        s2_label: surf.words.along,
         regions: Some((&surf.region, &surf.region_names)),
         range,
         mask,
@@ -102,7 +104,7 @@ impl<'a> MapsWriter<'a> {
                 let title = format!("Fig. 2 analogue: {} at t = {t_s} s [{}]", f.title, f.name);
                 super::field_figures(
                     &self.out.join("figures"),
-                    &format!("fig2_{name}_t{t_s}s"),
+                    &format!("fig2_{name}_t_{t_s:.3}s"),
                     &title,
                     self.surface,
                     model.positions(),

@@ -101,11 +101,12 @@ pub struct ElectroSpec {
     /// (ms; rounded to whole mechanics steps). The surface moves by far less than a grid
     /// spacing in a millisecond.
     pub feedback_interval_ms: f64,
-    /// Activation threshold (mV, absolute); default: rest + `activation_rise_mv`.
+    /// Activation threshold (mV, absolute); default: rest + `activation_rise_mV`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub activation_threshold_mv: Option<f64>,
     /// Rise above rest that marks activation when no threshold is given (mV; for the
     /// dimensionless Nagumo model, 0.5 × this value in units of u … see docs).
+    #[serde(rename = "activation_rise_mV")]
     pub activation_rise_mv: f64,
     /// Circular layer conductivities.
     pub circular: LayerSpec,
@@ -179,6 +180,7 @@ pub struct PacemakerSpec {
     #[serde(default = "default_radius")]
     pub radius_cm: f64,
     /// Pulse current density (µA/cm², positive depolarises).
+    #[serde(rename = "amplitude_uA_per_cm2")]
     pub amplitude_ua_per_cm2: f64,
     /// Pulse duration (ms).
     pub duration_ms: f64,

@@ -166,11 +166,13 @@ pub struct PressureSpec {
     /// `constant` or `adiabatic`.
     pub law: PressureKind,
     /// Pressure (constant) or p0 (adiabatic), kPa.
+    #[serde(rename = "p_kPa")]
     pub p_kpa: f64,
     /// Adiabatic exponent γ (1).
     pub gamma: f64,
     /// Adiabatic: volume at which p = p0 (mL); default: the reference volume.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(rename = "v0_mL")]
     pub v0_ml: Option<f64>,
     /// Linear ramp from 0 over this time (s); 0 = applied at once.
     pub ramp_s: f64,

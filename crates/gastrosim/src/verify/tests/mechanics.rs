@@ -92,7 +92,7 @@ fn sliding_tube(law_overrides: &[&str], n1: usize, p_kpa: f64) -> (f64, f64, f64
         (n1 as f64 * 12.0 / (2.0 * PI)).round() as usize * 2 + 1
     );
     let around = format!("grid.around={n1}");
-    let p = format!("pressure.p_kpa={p_kpa}");
+    let p = format!("pressure.p_kPa={p_kpa}");
     let mut o = vec![
         "boundary.start=slide",
         "boundary.end=slide",
@@ -174,10 +174,10 @@ fn undamped_dynamics_conserves_energy_at_second_order() {
         let dt = format!("time.dt_s={dt_s}");
         let scn = cylinder(&[
             "time.mode=dynamic",
-            "material.k_mn_s_per_cm=0",
+            "material.k_mN_s_per_cm=0",
             "pressure.law=adiabatic",
             "pressure.ramp_s=0",
-            "pressure.p_kpa=0.05",
+            "pressure.p_kPa=0.05",
             "material.wrinkling=none",
             "grid.around=16",
             "grid.along=31",
