@@ -283,7 +283,7 @@ impl CellModel for Hh1952 {
         &["i_na", "i_k", "i_l", "i_ion"]
     }
     fn current_units(&self) -> &'static [&'static str] {
-        &["uA/cm2", "uA/cm2", "uA/cm2", "uA/cm2"]
+        &["µA/cm²", "µA/cm²", "µA/cm²", "µA/cm²"]
     }
     fn eval_currents(&self, y: &[f64; MAX_STATE], out: &mut [f64; MAX_CURRENTS]) {
         let p = &self.p;

@@ -524,7 +524,7 @@ mod tests {
         let header = csv.lines().next().unwrap();
         assert_eq!(
             header,
-            "t (ms),phi (mV),m (1),h (1),n (1),i_na (uA/cm2),i_k (uA/cm2),i_l (uA/cm2),i_ion (uA/cm2)"
+            "t (ms),phi (mV),m (1),h (1),n (1),i_na (µA/cm²),i_k (µA/cm²),i_l (µA/cm²),i_ion (µA/cm²)"
         );
         assert_eq!(csv.lines().count(), 22);
         let second: Vec<f64> = csv
@@ -588,7 +588,7 @@ mod tests {
             &["i_ion"]
         }
         fn current_units(&self) -> &'static [&'static str] {
-            &["uA/cm2"]
+            &["µA/cm²"]
         }
         fn eval_currents(&self, y: &[f64; MAX_STATE], out: &mut [f64; MAX_CURRENTS]) {
             out[0] = self.i_ion(y);

@@ -476,7 +476,7 @@ impl CellModel for SmoothMuscle {
         &["i_na", "i_k", "i_cl", "i_ion", "j_ca"]
     }
     fn current_units(&self) -> &'static [&'static str] {
-        &["uA/cm2", "uA/cm2", "uA/cm2", "uA/cm2", "uM/ms"]
+        &["µA/cm²", "µA/cm²", "µA/cm²", "µA/cm²", "µM/ms"]
     }
     /// `i_na, i_k, i_cl, i_ion` (µA/cm²) and `j_ca`, the calcium influx term of eq 8
     /// (µM/ms).
@@ -833,7 +833,7 @@ mod tests {
         let cur = m.currents(&y);
         let names: Vec<_> = cur.iter().map(|c| c.0).collect();
         assert_eq!(names, ["i_na", "i_k", "i_cl", "i_ion", "j_ca"]);
-        assert_eq!(cur[4].1, "uM/ms");
+        assert_eq!(cur[4].1, "µM/ms");
         let sum = cur[0].2 + cur[1].2 + cur[2].2;
         assert!((sum - m.i_ion(&y)).abs() < 1e-12 && (cur[3].2 - sum).abs() < 1e-12);
         let mut dy = [0.0; MAX_STATE];

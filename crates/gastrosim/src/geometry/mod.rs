@@ -325,6 +325,13 @@ impl ReferenceSurface {
     pub fn nodal_areas(&self) -> Vec<f64> {
         crate::surface::nodal_areas(self.grid, &self.x)
     }
+
+    /// Enclosed volume (cm³) of the reference surface, caps included.
+    pub fn volume(&self) -> f64 {
+        crate::surface::enclosed_volume_grad(self.grid, &self.x, crate::surface::centroid(&self.x))
+            .0
+            .abs()
+    }
 }
 
 /// A circular cylinder of radius `r` and length `l` along +z, starting at z = 0.

@@ -33,20 +33,7 @@ impl Callback<SingleCell> for TraceRecorder {
 pub fn run_cell(spec: &CellScenario, out: &Path) -> Result<Trace, RunError> {
     prepare_output_dir(out)?;
     let cell = spec.cell()?;
-    let mut recorder = TraceRecorder {
-        trace: Trace::for_model(&cell),
-    };
-    let n_steps = (spec.t_end_ms / spec.dt_ms).round() as u64;
-    let mut sim = Simulation::new(SingleCell::new(cell.clone(), spec.stimulus, spec.dt_ms));
-    sim.stop_at(Limit::Steps(n_steps), |_: &SingleCell| Stopped::complete())
-        .add_callback(
-            Schedule::every_steps(spec.record_every as u64),
-            &mut recorder,
-        );
-    sim.run();
-    let (_, outcome) = sim.finish();
-    let failure = outcome.and_then(|o| o.failure);
-    let trace = recorder.trace;
+    let (trace, failure) = simulate_cell(spec)?;
     write_atomic(&out.join("cell.toml"), spec.to_toml().as_bytes())?;
     write_atomic(&out.join("cell.csv"), trace.to_csv().as_bytes())?;
     #[cfg(feature = "plots")]
@@ -91,4 +78,26 @@ pub fn run_cell(spec: &CellScenario, out: &Path) -> Result<Trace, RunError> {
             source: Some(Box::new(f)),
         }),
     }
+}
+
+/// Why a single-cell run failed.
+pub type CellFailure = crate::simulation::Failure<std::convert::Infallible>;
+
+/// The single cell's trace (state variables and currents every `record_every` steps) without
+/// any file, and, if it went non-finite, the failure (the trace then ends there).
+pub fn simulate_cell(spec: &CellScenario) -> Result<(Trace, Option<CellFailure>), RunError> {
+    let cell = spec.cell()?;
+    let mut recorder = TraceRecorder {
+        trace: Trace::for_model(&cell),
+    };
+    let n_steps = (spec.t_end_ms / spec.dt_ms).round() as u64;
+    let mut sim = Simulation::new(SingleCell::new(cell, spec.stimulus, spec.dt_ms));
+    sim.stop_at(Limit::Steps(n_steps), |_: &SingleCell| Stopped::complete())
+        .add_callback(
+            Schedule::every_steps(spec.record_every as u64),
+            &mut recorder,
+        );
+    sim.run();
+    let (_, outcome) = sim.finish();
+    Ok((recorder.trace, outcome.and_then(|o| o.failure)))
 }

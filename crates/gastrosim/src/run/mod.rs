@@ -9,16 +9,21 @@
 //! | `relax`, `dynamic` | the membrane ([`crate::model::MechanicsModel`]) |
 //! | `frozen` | the layers on the reference surface ([`crate::model::FrozenElectro`]) |
 //! | `electromechanical` | the inflation (a relaxation at the lumen pressure), then the coupled model ([`crate::model::Electromechanics`]) |
+//!
+//! [`run`] writes a run's outputs into a folder; [`Live`] holds the same loop in memory for a
+//! caller that steps it and reads its fields (the Python package).
 
 mod cell;
 mod conclusion;
+mod live;
 mod memory;
 mod messages;
 mod phases;
 mod session;
 
 pub use crate::simulation::{Observer, Progress, Silent, Status};
-pub use cell::run_cell;
+pub use cell::{run_cell, simulate_cell, CellFailure};
+pub use live::{Ended, Live};
 pub use memory::{check_memory, default_limit, estimate_memory, machine_memory, MemoryEstimate};
 pub use phases::{inflate, relax, setup_coupled, Inflated, NotInflated};
 pub use session::{read_checkpoint, RunOptions, CHECKPOINT_FILE};
@@ -182,11 +187,7 @@ pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
             "needs an [electro] section (nothing else moves on a frozen surface)".into(),
         )));
     }
-    let g = surf.grid;
-    let volume =
-        crate::surface::enclosed_volume_grad(g, &surf.x, crate::surface::centroid(&surf.x))
-            .0
-            .abs();
+    let volume = surf.volume();
     Ok(Checked {
         scenario: resolved,
         surface: surf,

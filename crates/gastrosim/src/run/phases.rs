@@ -53,6 +53,54 @@ impl Callback<MechanicsModel> for Equilibrium {
     }
 }
 
+/// The loop of a relaxation or a dynamic run, with its stop rules (the end time, the step
+/// limit, and a relaxation's equilibrium) and no outputs.
+pub(super) fn mechanics_loop<'a>(
+    resolved: &Scenario,
+    stepper: MembraneStepper,
+    surf: &ReferenceSurface,
+) -> Simulation<'a, MechanicsModel> {
+    let t = &resolved.time;
+    let (t_end_s, tolerance, max_steps) = (t.t_end_s, t.tolerance, t.max_steps);
+    let dynamic = stepper.mode() == Mode::Dynamic;
+    let ramp = stepper.membrane().pressure.ramp;
+    let mut sim = Simulation::new(MechanicsModel::new(stepper, surf.x.clone()));
+    sim.stop_at(Limit::Time(t_end_s * units::SECOND), move |m: &MechanicsModel| {
+        if dynamic {
+            Stopped::complete()
+        } else {
+            Stopped::incomplete(format!(
+                "time.t_end_s = {t_end_s} reached before equilibrium (residual {:.3e} > tolerance {tolerance:.1e})",
+                m.stepper().residual()
+            ))
+        }
+    })
+    .stop_at(Limit::Steps(max_steps), move |m: &MechanicsModel| {
+        Stopped::incomplete(format!(
+            "time.max_steps = {max_steps} reached (residual {:.3e})",
+            m.stepper().residual()
+        ))
+    });
+    if !dynamic {
+        sim.add_callback(Schedule::every_steps(10), Equilibrium { tolerance, ramp });
+    }
+    sim
+}
+
+/// The loop of a run that ends complete at `time.t_end_s` (an electrical run on the frozen
+/// surface, the coupled phase), no outputs.
+pub(super) fn timed_loop<'a, M: Model + Send + 'a>(
+    resolved: &Scenario,
+    model: M,
+) -> Simulation<'a, M> {
+    let mut sim = Simulation::new(model);
+    sim.stop_at(
+        Limit::Time(resolved.time.t_end_s * units::SECOND),
+        |_: &M| Stopped::complete(),
+    );
+    sim
+}
+
 /// Put the session's guards on the loop (the interrupt, checkpoints and the running summary;
 /// [`Session::attach`]), report the progress of the phase to `obs` (every 0.25 s of wall
 /// time), continue from the session's checkpoint if it is resumed, run the loop to its end,
@@ -158,33 +206,11 @@ pub(super) fn run_mechanics(
         units::to_seconds(stepper.dt()),
         units::to_seconds(stepper.stability().dt_max)
     ));
-    let t = &resolved.time;
-    let (t_end_s, tolerance, max_steps) = (t.t_end_s, t.tolerance, t.max_steps);
+    let (t_end_s, tolerance) = (resolved.time.t_end_s, resolved.time.tolerance);
     let dynamic = stepper.mode() == Mode::Dynamic;
-    let ramp = stepper.membrane().pressure.ramp;
-    let model = MechanicsModel::new(stepper, surf.x.clone());
     let (model, outcome) = {
-        let mut sim = Simulation::new(model);
-        sim.stop_at(Limit::Time(t_end_s * units::SECOND), move |m: &MechanicsModel| {
-            if dynamic {
-                Stopped::complete()
-            } else {
-                Stopped::incomplete(format!(
-                    "time.t_end_s = {t_end_s} reached before equilibrium (residual {:.3e} > tolerance {tolerance:.1e})",
-                    m.stepper().residual()
-                ))
-            }
-        })
-        .stop_at(Limit::Steps(max_steps), move |m: &MechanicsModel| {
-            Stopped::incomplete(format!(
-                "time.max_steps = {max_steps} reached (residual {:.3e})",
-                m.stepper().residual()
-            ))
-        });
+        let mut sim = mechanics_loop(&resolved, stepper, &surf);
         add_writers(&mut sim, &resolved, &surf, out, &probes);
-        if !dynamic {
-            sim.add_callback(Schedule::every_steps(10), Equilibrium { tolerance, ramp });
-        }
         let phase = if dynamic { "dynamics" } else { "relaxation" };
         let goal = if dynamic {
             Goal::Time(t_end_s)
@@ -256,17 +282,10 @@ pub(super) fn run_frozen(
         tissue.dt()
     ));
     layer_notes(&tissue, obs);
-    let volume =
-        crate::surface::enclosed_volume_grad(g, &surf.x, crate::surface::centroid(&surf.x))
-            .0
-            .abs();
     let t_end_s = resolved.time.t_end_s;
-    let model = FrozenElectro::new(tissue, surf.x.clone(), volume);
     let (model, outcome) = {
-        let mut sim = Simulation::new(model);
-        sim.stop_at(Limit::Time(t_end_s * units::SECOND), |_: &FrozenElectro| {
-            Stopped::complete()
-        });
+        let model = FrozenElectro::new(tissue, surf.x.clone(), surf.volume());
+        let mut sim = timed_loop(&resolved, model);
         add_writers(&mut sim, &resolved, &surf, out, &probes);
         run_reporting(sim, obs, "electrical", Goal::Time(t_end_s), &session)?
     };
@@ -374,7 +393,7 @@ pub fn inflate(
 }
 
 /// [`inflate`], ended early when `interrupt` is raised.
-fn inflate_until(
+pub(super) fn inflate_until(
     scn: &Scenario,
     surf: &ReferenceSurface,
     mut stepper: MembraneStepper,
@@ -730,11 +749,7 @@ pub(super) fn run_electromechanical(
     let t_end_s = resolved.time.t_end_s;
     let mut regions = RegionsWriter::new(out, &surf);
     let (em, outcome) = {
-        let mut sim = Simulation::new(em);
-        sim.stop_at(
-            Limit::Time(t_end_s * units::SECOND),
-            |_: &Electromechanics| Stopped::complete(),
-        );
+        let mut sim = timed_loop(&resolved, em);
         if !probes.is_empty() {
             let probe_writer = ProbeWriter::new(out, &probes, Schedule::every_ms(every));
             #[cfg(feature = "plots")]

@@ -159,7 +159,7 @@ pub enum Limit {
     Wall(f64),
 }
 
-type Verdict<'a, M> = Box<dyn Fn(&M) -> Stopped + 'a>;
+type Verdict<'a, M> = Box<dyn Fn(&M) -> Stopped + Send + 'a>;
 
 struct StopRule<'a, M> {
     limit: Limit,
@@ -168,11 +168,12 @@ struct StopRule<'a, M> {
 
 struct Scheduled<'a, M> {
     schedule: Schedule,
-    callback: Box<dyn Callback<M> + 'a>,
+    callback: Box<dyn Callback<M> + Send + 'a>,
 }
 
 /// Where the loop's snapshots go (a checkpoint file).
-pub type CheckpointSink<'a> = Box<dyn FnMut(&State, &Clock) -> Result<(), CallbackError> + 'a>;
+pub type CheckpointSink<'a> =
+    Box<dyn FnMut(&State, &Clock) -> Result<(), CallbackError> + Send + 'a>;
 
 /// A model, its stop rules and its callbacks.
 pub struct Simulation<'a, M: Model> {
@@ -217,7 +218,7 @@ impl<'a, M: Model> Simulation<'a, M> {
     pub fn checkpoint_on(
         &mut self,
         schedule: Schedule,
-        sink: impl FnMut(&State, &Clock) -> Result<(), CallbackError> + 'a,
+        sink: impl FnMut(&State, &Clock) -> Result<(), CallbackError> + Send + 'a,
     ) -> &mut Self {
         self.checkpoint = Some((schedule, Box::new(sink)));
         self
@@ -284,7 +285,11 @@ impl<'a, M: Model> Simulation<'a, M> {
     /// Stop when `limit` is met; `verdict` says with which status (e.g. the end time of a
     /// dynamic run is complete, that of a relaxation incomplete). Rules are checked before
     /// every step, in the order they were added.
-    pub fn stop_at(&mut self, limit: Limit, verdict: impl Fn(&M) -> Stopped + 'a) -> &mut Self {
+    pub fn stop_at(
+        &mut self,
+        limit: Limit,
+        verdict: impl Fn(&M) -> Stopped + Send + 'a,
+    ) -> &mut Self {
         if let Limit::Time(t) = limit {
             self.t_stop = self.t_stop.min(t);
         }
@@ -299,7 +304,7 @@ impl<'a, M: Model> Simulation<'a, M> {
     pub fn add_callback(
         &mut self,
         schedule: Schedule,
-        callback: impl Callback<M> + 'a,
+        callback: impl Callback<M> + Send + 'a,
     ) -> &mut Self {
         self.callbacks.push(Scheduled {
             schedule,

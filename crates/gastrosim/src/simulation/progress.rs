@@ -34,7 +34,7 @@ pub struct Progress {
 }
 
 /// Receives progress and notes from a run (the CLI draws a bar; tests ignore them).
-pub trait Observer {
+pub trait Observer: Send {
     /// Called every few hundred milliseconds of wall time.
     fn progress(&mut self, _p: &Progress) {}
     /// A one-line note (setup facts, frame written, …).

@@ -5,8 +5,8 @@ use super::*;
 use crate::model::{Field, NonFinite, SummaryScalars, Timing};
 use crate::state::{State, StateError};
 use crate::vec3::V3;
-use std::cell::RefCell;
-use std::rc::Rc;
+use std::sync::Arc;
+use std::sync::Mutex;
 
 #[derive(Debug, thiserror::Error)]
 #[error("decay failed at step {0}")]
@@ -92,20 +92,22 @@ impl Model for Decay {
 /// A callback that logs what it sees into a shared journal.
 struct Log {
     tag: &'static str,
-    journal: Rc<RefCell<Vec<String>>>,
+    journal: Arc<Mutex<Vec<String>>>,
     stop_at_step: Option<u64>,
 }
 
 impl Callback<Decay> for Log {
     fn initialize(&mut self, m: &mut Decay, c: &Clock) -> Next {
         self.journal
-            .borrow_mut()
+            .lock()
+            .unwrap()
             .push(format!("{} init t={} y={}", self.tag, c.t, m.y));
         Ok(Control::Continue)
     }
     fn call(&mut self, m: &mut Decay, c: &Clock, at: f64) -> Next {
         self.journal
-            .borrow_mut()
+            .lock()
+            .unwrap()
             .push(format!("{} step={} at={at}", self.tag, c.steps));
         if self.stop_at_step == Some(m.steps) {
             return Ok(Control::Stop(Stopped::incomplete("asked to stop".into())));
@@ -113,7 +115,7 @@ impl Callback<Decay> for Log {
         Ok(Control::Continue)
     }
     fn finalize(&mut self, _m: &mut Decay, c: &Clock, end: &End) -> Done {
-        self.journal.borrow_mut().push(format!(
+        self.journal.lock().unwrap().push(format!(
             "{} end step={} sound={}",
             self.tag,
             c.steps,
@@ -123,7 +125,7 @@ impl Callback<Decay> for Log {
     }
 }
 
-fn log(tag: &'static str, j: &Rc<RefCell<Vec<String>>>) -> Log {
+fn log(tag: &'static str, j: &Arc<Mutex<Vec<String>>>) -> Log {
     Log {
         tag,
         journal: j.clone(),
@@ -174,14 +176,14 @@ fn stop_rules_are_checked_in_order_and_say_their_status() {
 
 #[test]
 fn callbacks_act_on_their_schedules_in_order_and_once_at_each_end() {
-    let j = Rc::new(RefCell::new(Vec::new()));
+    let j = Arc::new(Mutex::new(Vec::new()));
     let mut sim = Simulation::new(Decay::new(0.5));
     sim.stop_at(Limit::Time(3.0), |_: &Decay| Stopped::complete())
         .add_callback(Schedule::every_ms(1.0), log("every", &j))
         .add_callback(Schedule::at_ms([2.5, 0.75]), log("at", &j))
         .add_callback(Schedule::every_steps(4), log("steps", &j));
     sim.run();
-    let got = j.borrow().clone();
+    let got = j.lock().unwrap().clone();
     let want = [
         "every init t=0 y=1",
         "at init t=0 y=1",
@@ -219,7 +221,7 @@ fn callbacks_act_on_their_schedules_in_order_and_once_at_each_end() {
 
 #[test]
 fn a_callback_can_end_the_run_and_step_by_step_equals_run() {
-    let j = Rc::new(RefCell::new(Vec::new()));
+    let j = Arc::new(Mutex::new(Vec::new()));
     let mut sim = Simulation::new(Decay::new(0.1));
     sim.stop_at(Limit::Time(10.0), |_: &Decay| Stopped::complete())
         .add_callback(
@@ -254,7 +256,7 @@ fn a_callback_can_end_the_run_and_step_by_step_equals_run() {
 #[test]
 fn failures_end_the_run_failed_and_the_final_hooks_see_it() {
     // A model error.
-    let j = Rc::new(RefCell::new(Vec::new()));
+    let j = Arc::new(Mutex::new(Vec::new()));
     let mut m = Decay::new(0.1);
     m.fail_at = Some(4);
     let mut sim = Simulation::new(m);
@@ -264,7 +266,10 @@ fn failures_end_the_run_failed_and_the_final_hooks_see_it() {
     assert_eq!(o.status, Status::Failed);
     assert!(matches!(o.failure, Some(Failure::Model(DecayError(4)))));
     assert_eq!(sim.model().steps, 3);
-    assert_eq!(j.borrow().last().unwrap(), "w end step=3 sound=false");
+    assert_eq!(
+        j.lock().unwrap().last().unwrap(),
+        "w end step=3 sound=false"
+    );
     // A NaN without an error: the default check catches it at that step.
     let mut m = Decay::new(0.1);
     m.nan_at = Some(6);
@@ -381,7 +386,7 @@ impl Callback<Decay> for Sum {
 fn an_interrupt_ends_the_run_at_a_step_boundary_and_the_checkpoint_resumes_it_bitwise() {
     // The straight run: t = 0 … 5 ms in 0.25 ms steps, a stateful callback every 0.5 ms.
     let straight = |interrupt_at: Option<u64>| {
-        let checkpoints = Rc::new(RefCell::new(Vec::<(u64, State)>::new()));
+        let checkpoints = Arc::new(Mutex::new(Vec::<(u64, State)>::new()));
         let interrupt = Interrupt::new();
         let mut sum = Sum {
             total: 0.0,
@@ -404,14 +409,14 @@ fn an_interrupt_ends_the_run_at_a_step_boundary_and_the_checkpoint_resumes_it_bi
             sim.interrupt_on(interrupt.clone());
             let ck = checkpoints.clone();
             sim.checkpoint_on(Schedule::every_ms(1.0), move |s: &State, c: &Clock| {
-                ck.borrow_mut().push((c.steps, s.clone()));
+                ck.lock().unwrap().push((c.steps, s.clone()));
                 Ok(())
             });
             let o = sim.run();
             let status = (o.status, o.reason.clone());
             (sim.model().steps, status)
         };
-        let cks = checkpoints.borrow().clone();
+        let cks = checkpoints.lock().unwrap().clone();
         (steps, status, sum.total, sum.calls, cks)
     };
     let (n, (status, _), total, calls, cks) = straight(None);
