@@ -262,6 +262,27 @@ impl PySimulation {
         Ok(d)
     }
 
+    /// The probes' traces so far (sampled at the start and every `output.probe_every_ms`, as
+    /// `probes.csv`): `t_s`, one array per column `probe.quantity` (the columns of
+    /// `probes.csv`), and `units` (column → unit).
+    fn probes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let table = self.live().probes();
+        let d = PyDict::new(py);
+        let units = PyDict::new(py);
+        d.set_item("t_s", numpy::PyArray1::from_vec(py, table.t.clone()))?;
+        units.set_item("t_s", "s")?;
+        for (p, name) in table.probes.iter().enumerate() {
+            for q in &table.quantities {
+                let col = format!("{name}.{}", q.name);
+                let trace = table.trace(p, q.name).unwrap_or_default();
+                d.set_item(&col, numpy::PyArray1::from_vec(py, trace))?;
+                units.set_item(&col, q.unit)?;
+            }
+        }
+        d.set_item("units", units)?;
+        Ok(d)
+    }
+
     /// The unit of every field: name → unit.
     #[getter]
     fn units<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {

@@ -83,6 +83,25 @@ def test_step_and_run_until_take_the_steps_of_the_whole_run(tmp_path):
     assert np.isfinite(act).any() and np.nanmax(act) <= whole.t_end
 
 
+def test_probes_equal_probes_csv(tmp_path):
+    s = scenario("waves", SMALL_WAVES)
+    gastrosim.run(s, tmp_path)
+    sim = gastrosim.Simulation(s)
+    sim.run()
+    p = sim.probes()
+    rows = (tmp_path / "probes.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    data = np.array([[float(x) for x in r.split(",")] for r in rows[1:]])
+    assert header[0] == "t (s)"
+    np.testing.assert_allclose(data[:, 0], p["t_s"], rtol=0, atol=5e-7)
+    for j, h in enumerate(header[1:], start=1):
+        col, unit = h[: h.index(" (")], h[h.index(" (") + 2 : -1]
+        assert p["units"][col] == unit
+        # probes.csv prints 7 significant digits.
+        np.testing.assert_allclose(data[:, j], p[col], rtol=1e-6, atol=1e-300, err_msg=col)
+    assert len(header) - 1 == len(p) - 2  # every column, plus t_s and units
+
+
 def test_callbacks_run_on_their_schedule():
     s = scenario("waves", SMALL_WAVES)
     sim = gastrosim.Simulation(s)

@@ -77,6 +77,9 @@ class Simulation:
     @property
     def units(self) -> Dict[str, str]:
         """Field name -> unit."""
+    def probes(self) -> Dict[str, Any]:
+        """The probes' traces so far: t_s, one array per column 'probe.quantity' of
+        probes.csv, and units (column -> unit)."""
     def scalars(self) -> Dict[str, Any]:
         """t_s, steps, dt_s, pressure_kPa, volume_mL, reference_volume_mL,
         wrinkled_fraction, equilibrium_residual (None outside a relaxation)."""

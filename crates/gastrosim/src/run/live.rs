@@ -8,10 +8,12 @@ use super::{NotInflated, RunError};
 use crate::geometry::ReferenceSurface;
 use crate::model::{Electromechanics, Field, FrozenElectro, MechanicsModel, Model};
 use crate::scenario::{Scenario, TimeMode};
-use crate::simulation::{Interrupt, Observer, Simulation, Status};
+use crate::simulation::{Interrupt, Observer, Schedule, Simulation, Status};
 use crate::state::{State, StateError};
 use crate::units;
 use crate::vec3::V3;
+use crate::writers::{ProbeRecorder, ProbeTable};
+use std::sync::{Arc, Mutex};
 
 /// The loop of one kind of run (one per `Live`, never moved in a hot path: the sizes of
 /// the variants do not matter).
@@ -49,6 +51,8 @@ pub struct Live {
     surface: ReferenceSurface,
     phase: Phase,
     inner: Loop,
+    /// The probes' samples (at the start and every `output.probe_every_ms`, as `probes.csv`).
+    probes: Arc<Mutex<ProbeTable>>,
 }
 
 impl std::fmt::Debug for Live {
@@ -116,16 +120,23 @@ impl Live {
                 )
             }
         };
-        let mut live = Self {
+        let probe_nodes = resolved.probe_nodes(&surface)?;
+        let (recorder, probes) = ProbeRecorder::new(&probe_nodes);
+        let mut inner = inner;
+        if !probe_nodes.is_empty() {
+            let every = Schedule::every_ms(resolved.output.probe_every_ms);
+            each!(&mut inner, s => { s.add_callback(every, recorder); });
+        }
+        if let Some(i) = interrupt {
+            each!(&mut inner, s => { s.interrupt_on(i.clone()); });
+        }
+        Ok(Self {
             scenario: resolved,
             surface,
             phase,
             inner,
-        };
-        if let Some(i) = interrupt {
-            each!(&mut live.inner, s => { s.interrupt_on(i.clone()); });
-        }
-        Ok(live)
+            probes,
+        })
     }
 
     /// The resolved scenario.
@@ -204,6 +215,15 @@ impl Live {
     /// The nodal fields now (the arrays of the VTK frames), in the output units.
     pub fn fields(&self) -> Vec<Field> {
         each!(&self.inner, s => s.model().fields())
+    }
+
+    /// The probes' samples so far: times (s), and per probe every quantity of
+    /// `probes.csv`.
+    pub fn probes(&self) -> ProbeTable {
+        self.probes
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
     }
 
     /// The model's scalars now (pressure, volume, wrinkled fraction, residual; internal
@@ -311,6 +331,27 @@ mod tests {
             why.contains("non-finite") && why.contains("reduce time.dt_s"),
             "{why}"
         );
+    }
+
+    #[test]
+    fn the_probes_record_what_probes_csv_holds() {
+        let scn = Scenario::builtin(
+            "waves",
+            &[
+                "time.t_end_s=0.01".into(),
+                "grid.around=16".into(),
+                "grid.along=16".into(),
+            ],
+        )
+        .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        super::super::run(&scn, dir.path(), &mut Silent).unwrap();
+        let mut live = Live::new(&scn, &mut Silent, None).unwrap();
+        while !live.step(100) {}
+        let p = live.probes();
+        assert!(!p.probes.is_empty() && p.t.len() >= 2, "{:?}", p.t);
+        let csv = std::fs::read_to_string(dir.path().join("probes.csv")).unwrap();
+        assert_eq!(csv, p.to_csv());
     }
 
     #[test]

@@ -7,6 +7,7 @@ use crate::state::{State, StateError};
 use crate::units;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 /// The recorded samples: for every sample time, the values of every quantity at every probe
 /// (probe-major, in the order of [`Model::probe_quantities`]).
@@ -28,6 +29,60 @@ impl ProbeTable {
         let q = self.quantities.iter().position(|q| q.name == quantity)?;
         let w = self.quantities.len();
         Some(self.rows.iter().map(|r| r[p * w + q]).collect())
+    }
+
+    /// Record the model's probe quantities at `nodes` (one node per probe) at time `t_s`.
+    pub fn record<M: Model>(&mut self, model: &M, nodes: &[usize], t_s: f64) {
+        if nodes.is_empty() {
+            return;
+        }
+        if self.quantities.is_empty() {
+            self.quantities = model.probe_quantities();
+        }
+        let mut row = Vec::with_capacity(nodes.len() * self.quantities.len());
+        model.probe_values(nodes, &mut row);
+        self.t.push(t_s);
+        self.rows.push(row);
+    }
+
+    /// The samples into a snapshot.
+    pub fn save_state(&self, prefix: &str, out: &mut State) {
+        out.put_f64(&format!("{prefix}.probe_t"), &self.t);
+        let rows: Vec<f64> = self.rows.iter().flatten().copied().collect();
+        out.put_f64(&format!("{prefix}.probe_rows"), &rows);
+    }
+
+    /// The samples from a snapshot (the quantities are the model's: see
+    /// [`Self::restore_quantities`]).
+    pub fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
+        let t = s.f64s(&format!("{prefix}.probe_t"))?.to_vec();
+        let rows = s.f64s(&format!("{prefix}.probe_rows"))?;
+        let per = if t.is_empty() {
+            0
+        } else {
+            rows.len() / t.len()
+        };
+        if per * t.len() != rows.len() {
+            return Err(StateError::Length {
+                name: format!("{prefix}.probe_rows"),
+                expected: per * t.len(),
+                got: rows.len(),
+            });
+        }
+        self.rows = if per == 0 {
+            vec![Vec::new(); t.len()]
+        } else {
+            rows.chunks(per).map(<[f64]>::to_vec).collect()
+        };
+        self.t = t;
+        Ok(())
+    }
+
+    /// After a restore, the quantities' names and units (they are not in the snapshot).
+    pub fn restore_quantities<M: Model>(&mut self, model: &M) {
+        if !self.t.is_empty() && self.quantities.is_empty() {
+            self.quantities = model.probe_quantities();
+        }
     }
 
     /// The CSV text: `t (s),probe.quantity (unit),…`, times with 6 decimals, values with 7
@@ -70,7 +125,6 @@ pub struct ProbeWriter {
     table: ProbeTable,
     flush: Schedule,
     figure: Option<TracesFigure>,
-    row: Vec<f64>,
 }
 
 impl ProbeWriter {
@@ -85,7 +139,6 @@ impl ProbeWriter {
             },
             flush,
             figure: None,
-            row: Vec::new(),
         }
     }
 
@@ -98,19 +151,6 @@ impl ProbeWriter {
     /// The samples.
     pub fn table(&self) -> &ProbeTable {
         &self.table
-    }
-
-    fn sample<M: Model>(&mut self, model: &M, clock: &Clock) {
-        if self.nodes.is_empty() {
-            return;
-        }
-        if self.table.quantities.is_empty() {
-            self.table.quantities = model.probe_quantities();
-        }
-        self.row.clear();
-        model.probe_values(&self.nodes, &mut self.row);
-        self.table.t.push(units::to_seconds(clock.t));
-        self.table.rows.push(self.row.clone());
     }
 
     fn write(&self) -> Result<(), OutputError> {
@@ -172,7 +212,8 @@ impl ProbeWriter {
 
 impl<M: Model> Callback<M> for ProbeWriter {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
-        self.sample(model, clock);
+        self.table
+            .record(model, &self.nodes, units::to_seconds(clock.t));
         let mut due = false;
         self.flush.poll(clock, |_| due = true);
         if due {
@@ -186,38 +227,61 @@ impl<M: Model> Callback<M> for ProbeWriter {
         Ok(())
     }
     fn resume(&mut self, model: &mut M, _clock: &Clock) -> Next {
-        if !self.table.t.is_empty() && self.table.quantities.is_empty() {
-            self.table.quantities = model.probe_quantities();
-        }
+        self.table.restore_quantities(model);
         Ok(Control::Continue)
     }
     fn save_state(&self, prefix: &str, out: &mut State) {
-        out.put_f64(&format!("{prefix}.probe_t"), &self.table.t);
-        let rows: Vec<f64> = self.table.rows.iter().flatten().copied().collect();
-        out.put_f64(&format!("{prefix}.probe_rows"), &rows);
+        self.table.save_state(prefix, out);
         self.flush.save_state(&format!("{prefix}.flush"), out);
     }
     fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
-        let t = s.f64s(&format!("{prefix}.probe_t"))?.to_vec();
-        let rows = s.f64s(&format!("{prefix}.probe_rows"))?;
-        let per = if t.is_empty() {
-            0
-        } else {
-            rows.len() / t.len()
-        };
-        if per * t.len() != rows.len() {
-            return Err(StateError::Length {
-                name: format!("{prefix}.probe_rows"),
-                expected: per * t.len(),
-                got: rows.len(),
-            });
-        }
-        self.table.rows = if per == 0 {
-            vec![Vec::new(); t.len()]
-        } else {
-            rows.chunks(per).map(<[f64]>::to_vec).collect()
-        };
-        self.table.t = t;
+        self.table.restore_state(prefix, s)?;
         self.flush.restore_state(&format!("{prefix}.flush"), s)
+    }
+}
+
+/// Samples the model's probe quantities at the probe nodes into a table its owner shares (a
+/// run held in memory, [`crate::run::Live`]): at the start and on its schedule; no file.
+pub struct ProbeRecorder {
+    nodes: Vec<usize>,
+    table: Arc<Mutex<ProbeTable>>,
+}
+
+impl ProbeRecorder {
+    /// Probes `(name, node)`, recorded into the table it returns beside itself.
+    pub fn new(probes: &[(String, usize)]) -> (Self, Arc<Mutex<ProbeTable>>) {
+        let table = Arc::new(Mutex::new(ProbeTable {
+            probes: probes.iter().map(|p| p.0.clone()).collect(),
+            ..Default::default()
+        }));
+        let rec = Self {
+            nodes: probes.iter().map(|p| p.1).collect(),
+            table: table.clone(),
+        };
+        (rec, table)
+    }
+
+    fn table(&self) -> std::sync::MutexGuard<'_, ProbeTable> {
+        self.table.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl<M: Model> Callback<M> for ProbeRecorder {
+    fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
+        let nodes = std::mem::take(&mut self.nodes);
+        self.table()
+            .record(model, &nodes, units::to_seconds(clock.t));
+        self.nodes = nodes;
+        Ok(Control::Continue)
+    }
+    fn resume(&mut self, model: &mut M, _clock: &Clock) -> Next {
+        self.table().restore_quantities(model);
+        Ok(Control::Continue)
+    }
+    fn save_state(&self, prefix: &str, out: &mut State) {
+        self.table().save_state(prefix, out);
+    }
+    fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
+        self.table().restore_state(prefix, s)
     }
 }
