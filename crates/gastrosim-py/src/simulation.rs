@@ -89,6 +89,24 @@ impl PySimulation {
         })
     }
 
+    /// Continue a run from a checkpoint that `save` wrote (with the scenario it holds): the
+    /// same states follow as if it had never stopped.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let live = py.detach(|| Live::load(&path, None)).map_err(run_error)?;
+        Ok(Self {
+            live: Mutex::new(live),
+            callbacks: Vec::new(),
+        })
+    }
+
+    /// Write a checkpoint of the run (the scenario, the whole state of its loop, the inflated
+    /// state of a coupled run) to `path`; `Simulation.load(path)` continues it.
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let live = &self.live;
+        py.detach(|| lock(live).save(&path)).map_err(run_error)
+    }
+
     /// Advance by up to `n` steps; `True` once the run has ended (see `status`).
     #[pyo3(signature = (n = 1))]
     fn step(&mut self, py: Python<'_>, n: u64) -> PyResult<bool> {

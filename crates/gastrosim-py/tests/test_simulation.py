@@ -102,6 +102,31 @@ def test_probes_equal_probes_csv(tmp_path):
     assert len(header) - 1 == len(p) - 2  # every column, plus t_s and units
 
 
+@pytest.mark.parametrize("name,sets", [
+    ("waves", SMALL_WAVES),
+    ("electromechanical", ["grid.around=16", "grid.along=16", "time.t_end_s=0.004"]),
+])
+def test_save_and_load_continue_bit_for_bit(tmp_path, name, sets):
+    s = scenario(name, sets)
+    whole = gastrosim.Simulation(s)
+    whole.run()
+    first = gastrosim.Simulation(s)
+    first.step(whole.steps // 2)
+    first.save(tmp_path / "half.gsck")
+    second = gastrosim.Simulation.load(tmp_path / "half.gsck")
+    assert second.steps == whole.steps // 2 and second.scenario == first.scenario
+    assert second.run() == "complete" and second.steps == whole.steps
+    for k, v in whole.fields().items():
+        np.testing.assert_array_equal(second.fields()[k], v, err_msg=k)
+    np.testing.assert_array_equal(second.positions(), whole.positions())
+    gastrosim.run(s, tmp_path / "cli")
+    with pytest.raises(gastrosim.ScenarioError, match="gastrosim run --resume"):
+        gastrosim.Simulation.load(tmp_path / "cli" / "checkpoint.gsck")
+    (tmp_path / "junk.gsck").write_bytes(b"not a checkpoint")
+    with pytest.raises(gastrosim.ScenarioError, match="not a gastrosim checkpoint"):
+        gastrosim.Simulation.load(tmp_path / "junk.gsck")
+
+
 def test_callbacks_run_on_their_schedule():
     s = scenario("waves", SMALL_WAVES)
     sim = gastrosim.Simulation(s)

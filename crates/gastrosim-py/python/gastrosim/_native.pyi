@@ -50,6 +50,11 @@ class Simulation:
     `gastrosim run`); fields and positions as numpy arrays of shape (along, around)."""
 
     def __init__(self, scenario: Scenario, progress: bool = False) -> None: ...
+    @staticmethod
+    def load(path: Union[str, PathLike]) -> "Simulation":
+        """Continue a run from a checkpoint that `save` wrote."""
+    def save(self, path: Union[str, PathLike]) -> None:
+        """Write a checkpoint of the run (scenario, loop state, inflated state)."""
     def step(self, n: int = 1) -> bool:
         """Advance by up to n steps; True once the run has ended."""
     def run(self, until: Optional[float] = None) -> str:

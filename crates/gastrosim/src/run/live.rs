@@ -3,7 +3,9 @@
 //! scenario goes through the same states, step for step, as `gastrosim run`.
 
 use super::messages::{describe, Context, Phase};
-use super::phases::{couple, inflate_until, mechanics_loop, timed_loop};
+use super::phases::{
+    carry_inflated, couple, inflate_until, mechanics_loop, restore_inflated, timed_loop,
+};
 use super::{NotInflated, RunError};
 use crate::geometry::ReferenceSurface;
 use crate::model::{Electromechanics, Field, FrozenElectro, MechanicsModel, Model};
@@ -53,7 +55,13 @@ pub struct Live {
     inner: Loop,
     /// The probes' samples (at the start and every `output.probe_every_ms`, as `probes.csv`).
     probes: Arc<Mutex<ProbeTable>>,
+    /// What a checkpoint carries besides the loop: a coupled run's inflated state.
+    carry: State,
 }
+
+/// The entry that marks a checkpoint of a [`Live`] run (its loop differs from `gastrosim
+/// run`'s, which has writers on it).
+const LIVE_MARK: &str = "live.checkpoint";
 
 impl std::fmt::Debug for Live {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -73,7 +81,60 @@ impl Live {
         obs: &mut dyn Observer,
         interrupt: Option<&Interrupt>,
     ) -> Result<Self, RunError> {
+        Self::build(scn, obs, interrupt, None)
+    }
+
+    /// Continue a run from a checkpoint that [`Self::save`] wrote (with the scenario it
+    /// holds): the same states follow as if it had never stopped. A checkpoint of
+    /// `gastrosim run` is refused (use `gastrosim run --resume`).
+    pub fn load(path: &std::path::Path, interrupt: Option<&Interrupt>) -> Result<Self, RunError> {
+        let ck = crate::output::checkpoint::read(path)?;
+        let shown = path.display().to_string();
+        if ck.state.u64s_exact(LIVE_MARK, 1).is_err() {
+            return Err(RunError::Scenario(crate::scenario::invalid(
+                "checkpoint",
+                &shown,
+                "was written by `gastrosim run`, whose loop has the writers on it: continue it with `gastrosim run --resume DIR`".into(),
+            )));
+        }
+        let scn = Scenario::from_toml(&ck.scenario, Some(&shown), &[])?;
+        let mut live = Self::build(
+            &scn,
+            &mut crate::simulation::Silent,
+            interrupt,
+            Some(&ck.state),
+        )?;
+        live.restore(&ck.state).map_err(|e| {
+            RunError::Scenario(crate::scenario::invalid(
+                "checkpoint",
+                &shown,
+                format!("does not fit the run its scenario describes: {e}"),
+            ))
+        })?;
+        Ok(live)
+    }
+
+    /// Write a checkpoint of the run to `path` (atomically): the scenario, the loop's state
+    /// and, for a coupled run, the inflated state; [`Self::load`] continues it.
+    pub fn save(&self, path: &std::path::Path) -> Result<(), RunError> {
+        let mut mark = State::new();
+        mark.put_u64(LIVE_MARK, &[1]);
+        let bytes = crate::output::checkpoint::encode_parts(
+            &self.scenario.to_toml(),
+            &[&mark, &self.carry, &self.snapshot()],
+        );
+        crate::output::write_atomic(path, &bytes)?;
+        Ok(())
+    }
+
+    fn build(
+        scn: &Scenario,
+        obs: &mut dyn Observer,
+        interrupt: Option<&Interrupt>,
+        from: Option<&State>,
+    ) -> Result<Self, RunError> {
         let resolved = scn.resolved()?;
+        let mut carry = State::new();
         let (surface, phase, inner) = match resolved.time.mode {
             TimeMode::Relax | TimeMode::Dynamic => {
                 let (_, surf, stepper) = super::setup(&resolved)?;
@@ -101,17 +162,33 @@ impl Live {
             TimeMode::Electromechanical => {
                 let (_, surf, stepper) = super::setup(&resolved)?;
                 let _ = resolved.tissue(&surf, &surf.x)?;
-                let inflated = inflate_until(&resolved, &surf, stepper, obs, interrupt).map_err(
-                    |n| match n {
-                        NotInflated::Failed { message } => RunError::Failed {
-                            message,
-                            summary_written: false,
-                            source: None,
-                        },
-                        NotInflated::Unconverged { reason, .. } => RunError::Incomplete(reason),
-                        NotInflated::Interrupted { reason } => RunError::Interrupted(reason),
-                    },
-                )?;
+                // A loaded run takes its inflated state from the checkpoint.
+                let inflated =
+                    match from {
+                        Some(st) => restore_inflated(&surf, stepper, st).map_err(|e| {
+                            RunError::Scenario(crate::scenario::invalid(
+                                "checkpoint",
+                                "(loaded)",
+                                format!("holds no inflated state that fits the scenario: {e}"),
+                            ))
+                        })?,
+                        None => inflate_until(&resolved, &surf, stepper, obs, interrupt).map_err(
+                            |n| match n {
+                                NotInflated::Failed { message } => RunError::Failed {
+                                    message,
+                                    summary_written: false,
+                                    source: None,
+                                },
+                                NotInflated::Unconverged { reason, .. } => {
+                                    RunError::Incomplete(reason)
+                                }
+                                NotInflated::Interrupted { reason } => {
+                                    RunError::Interrupted(reason)
+                                }
+                            },
+                        )?,
+                    };
+                carry = carry_inflated(&inflated);
                 let em = couple(&resolved, &surf, inflated)?;
                 (
                     surf,
@@ -136,6 +213,7 @@ impl Live {
             phase,
             inner,
             probes,
+            carry,
         })
     }
 
@@ -352,6 +430,66 @@ mod tests {
         assert!(!p.probes.is_empty() && p.t.len() >= 2, "{:?}", p.t);
         let csv = std::fs::read_to_string(dir.path().join("probes.csv")).unwrap();
         assert_eq!(csv, p.to_csv());
+    }
+
+    /// A run saved half-way and loaded continues bit for bit as the run that never stopped,
+    /// for each kind of loop (the coupled one with its inflated state).
+    #[test]
+    fn a_saved_run_continues_bit_for_bit() {
+        let cases = [
+            cylinder(&["time.mode=dynamic", "time.t_end_s=0.004"]),
+            Scenario::builtin(
+                "waves",
+                &[
+                    "time.t_end_s=0.01".into(),
+                    "grid.around=16".into(),
+                    "grid.along=16".into(),
+                ],
+            )
+            .unwrap(),
+            Scenario::builtin(
+                "electromechanical",
+                &[
+                    "time.t_end_s=0.004".into(),
+                    "grid.around=16".into(),
+                    "grid.along=16".into(),
+                ],
+            )
+            .unwrap(),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        for (k, scn) in cases.iter().enumerate() {
+            let mut whole = Live::new(scn, &mut Silent, None).unwrap();
+            while !whole.step(1000) {}
+            let mut first = Live::new(scn, &mut Silent, None).unwrap();
+            let half = whole.steps() / 2;
+            assert!(!first.step(half));
+            let path = dir.path().join(format!("{k}.gsck"));
+            first.save(&path).unwrap();
+            let mut second = Live::load(&path, None).unwrap();
+            assert_eq!(second.steps(), half);
+            while !second.step(1000) {}
+            assert_eq!(second.steps(), whole.steps(), "case {k}");
+            assert_eq!(second.positions(), whole.positions(), "case {k}");
+            for (a, b) in second.fields().iter().zip(whole.fields()) {
+                let same = a
+                    .values
+                    .iter()
+                    .zip(&b.values)
+                    .all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "case {k}: {}", a.name);
+            }
+            assert_eq!(
+                second.probes().to_csv(),
+                whole.probes().to_csv(),
+                "case {k}"
+            );
+        }
+        // A checkpoint of `gastrosim run` is not a live run's.
+        let out = dir.path().join("run");
+        super::super::run(&cases[1], &out, &mut Silent).unwrap();
+        let e = Live::load(&out.join(super::super::CHECKPOINT_FILE), None).unwrap_err();
+        assert!(e.to_string().contains("gastrosim run --resume"), "{e}");
     }
 
     #[test]

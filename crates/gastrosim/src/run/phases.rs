@@ -627,7 +627,7 @@ fn traces_figure(out: &Path) -> crate::writers::TracesFigure {
 }
 
 /// The inflated state a checkpoint carries (the coupled model is built on it).
-fn carry_inflated(inflated: &Inflated) -> State {
+pub(super) fn carry_inflated(inflated: &Inflated) -> State {
     let mut s = State::new();
     inflated.stepper.save_state("inflated", &mut s);
     s.put_u64("run.inflation_steps", &[inflated.steps]);
@@ -640,7 +640,7 @@ fn carry_inflated(inflated: &Inflated) -> State {
 
 /// The inflated state of a resumed coupled run, from its checkpoint (`stepper`: the
 /// scenario's stepper at rest).
-fn restore_inflated(
+pub(super) fn restore_inflated(
     surf: &ReferenceSurface,
     mut stepper: MembraneStepper,
     s: &State,
