@@ -5,10 +5,13 @@
 //! gastrosim run --resume DIR
 //! gastrosim check FILE.toml [--set key.path=value]...
 //! gastrosim scenarios
-//! gastrosim cell [--model NAME] [--set key=value]...
+//! gastrosim cell [cell.toml | --model NAME] [--set key=value]...
 //! gastrosim verify [--only SUBSTRING]
+//! gastrosim bench [--quick]
+//! gastrosim completions SHELL
 //! gastrosim converge [FILE.toml | --scenario NAME] [--in space|time] [--levels 3] [--ratio R] [--out DIR]
 //! ```
+//! Global options: `--quiet` (only warnings and errors on stderr), `--verbose`.
 //! Exit codes: 0 success, 1 a run that failed (or stopped incomplete) after starting, 2 bad
 //! input, 130 / 143 a run interrupted by SIGINT / SIGTERM (resumable with `--resume`).
 
@@ -29,6 +32,26 @@ use std::path::PathBuf;
 struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,
+    /// Only warnings and errors on stderr: no progress, no notes (the results on stdout stay).
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
+    /// More on stderr: debug messages, and a progress line every second without a terminal.
+    #[arg(short, long, global = true)]
+    verbose: bool,
+}
+
+/// How much goes to stderr (`--quiet`, `--verbose`).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Verbosity {
+    Quiet,
+    Normal,
+    Verbose,
+}
+
+static VERBOSITY: std::sync::OnceLock<Verbosity> = std::sync::OnceLock::new();
+
+fn verbosity() -> Verbosity {
+    *VERBOSITY.get().unwrap_or(&Verbosity::Normal)
 }
 
 #[derive(Subcommand)]
@@ -68,16 +91,19 @@ enum Cmd {
     },
     /// List the built-in scenarios.
     Scenarios,
-    /// Run a single cell under a stimulus train: `cell.csv` (every state and current) and
-    /// `cell.png` (φ and Ca²⁺).
+    /// Run a single cell under a stimulus train: `cell.csv` (every state and current),
+    /// `cell.png` (φ and Ca²⁺) and `cell.toml` (the experiment, which `gastrosim cell
+    /// cell.toml` runs again).
     Cell {
+        /// A cell experiment (`cell.toml`; keys it lacks take its model's defaults).
+        file: Option<PathBuf>,
         /// Cell model: smooth-muscle, hh1952 or nagumo.
-        #[arg(long, default_value = "smooth-muscle")]
+        #[arg(long, default_value = "smooth-muscle", conflicts_with = "file")]
         model: String,
         /// Output folder.
         #[arg(long, default_value = "results-cell")]
         out: PathBuf,
-        /// Override a value, e.g. `--set stimulus.amplitude=40` or `--set smooth_muscle.g_na=12`.
+        /// Override a value, e.g. `--set stimulus.amplitude_uA_per_cm2=40` or `--set smooth_muscle.g_na=12`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
@@ -131,6 +157,12 @@ enum Cmd {
         /// Run only the cases whose name contains this text (e.g. `coupling`).
         #[arg(long)]
         only: Option<String>,
+    },
+    /// Print a shell completion script, e.g. `gastrosim completions bash >
+    /// ~/.local/share/bash-completion/completions/gastrosim`.
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
     },
 }
 
@@ -198,7 +230,7 @@ struct Bar {
 impl Bar {
     /// A progress bar on a terminal, log lines every 5 s otherwise.
     fn new() -> Self {
-        let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = (std::io::stderr().is_terminal() && verbosity() != Verbosity::Quiet).then(|| {
             let b = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
             b.set_style(
                 ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {msg}")
@@ -250,7 +282,12 @@ impl Observer for Bar {
                 });
             }
             None => {
-                if self.last_log.elapsed().as_secs_f64() >= 5.0 {
+                let every = if verbosity() == Verbosity::Verbose {
+                    1.0
+                } else {
+                    5.0
+                };
+                if self.last_log.elapsed().as_secs_f64() >= every {
                     self.last_log = std::time::Instant::now();
                     match eta {
                         Some(e) => {
@@ -761,16 +798,31 @@ fn verify_cmd(only: Option<&str>) -> Result<(), Failure> {
     Ok(())
 }
 
-fn cell_cmd(model: &str, out: &std::path::Path, set: &[String]) -> Result<(), Failure> {
+fn cell_cmd(
+    file: Option<&std::path::Path>,
+    model: &str,
+    out: &std::path::Path,
+    set: &[String],
+) -> Result<(), Failure> {
+    use gastrosim::scenario::CellScenario;
     let bad = |msg: String| Failure { code: 2, msg };
-    let kind: gastrosim::scenario::CellKind =
-        toml::Value::String(model.into()).try_into().map_err(|_| {
-            bad(format!(
-                "--model {model}: unknown cell model (available: smooth-muscle, hh1952, nagumo)"
-            ))
-        })?;
-    let (spec, deprecations) =
-        gastrosim::scenario::CellScenario::read(kind, set).map_err(|e| bad(e.to_string()))?;
+    let (spec, deprecations) = match file {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| bad(format!("cannot read cell file {}: {e}", path.display())))?;
+            CellScenario::read_file(&text, &path.display().to_string(), set)
+        }
+        None => {
+            let kind: gastrosim::scenario::CellKind =
+                toml::Value::String(model.into()).try_into().map_err(|_| {
+                    bad(format!(
+                        "--model {model}: unknown cell model (available: smooth-muscle, hh1952, nagumo)"
+                    ))
+                })?;
+            CellScenario::read(kind, set)
+        }
+    }
+    .map_err(|e| bad(e.to_string()))?;
     warn_deprecations(&deprecations);
     let trace = gastrosim::run::run_cell(&spec, out).map_err(|e| Failure {
         code: e.exit_code(),
@@ -804,12 +856,24 @@ fn main() {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
+    let level = match (cli.quiet, cli.verbose) {
+        (true, _) => Verbosity::Quiet,
+        (_, true) => Verbosity::Verbose,
+        _ => Verbosity::Normal,
+    };
+    let _ = VERBOSITY.set(level);
+    let filter = match level {
+        Verbosity::Quiet => "warn",
+        Verbosity::Normal => "info",
+        Verbosity::Verbose => "debug",
+    };
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_target(false)
         .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+            // RUST_LOG, when set, decides (e.g. RUST_LOG=gastrosim=debug).
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| filter.into()),
         )
         .init();
     // Everything runs on a worker of one thread pool, so that a parallel loop that finds too
@@ -881,7 +945,22 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
             println!("{line}");
             Ok(())
         }),
-        Cmd::Cell { model, out, set } => cell_cmd(&model, &out, &set),
+        Cmd::Cell {
+            file,
+            model,
+            out,
+            set,
+        } => cell_cmd(file.as_deref(), &model, &out, &set),
+        Cmd::Completions { shell } => {
+            use clap::CommandFactory;
+            clap_complete::generate(
+                shell,
+                &mut Cli::command(),
+                "gastrosim",
+                &mut std::io::stdout(),
+            );
+            Ok(())
+        }
         Cmd::Converge {
             file,
             scenario,

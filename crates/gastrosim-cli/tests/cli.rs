@@ -796,3 +796,83 @@ fn terminal_output_is_plain_and_survives_a_closed_pipe() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// `--quiet` leaves stderr to warnings and errors (stdout keeps the results), `--verbose`
+/// adds debug lines; `completions` prints a script; `cell cell.toml` reruns a cell exactly.
+#[test]
+fn quiet_verbose_completions_and_a_rerunnable_cell() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("q");
+    let o = run(&[
+        "--quiet",
+        "run",
+        "--scenario",
+        "cylinder",
+        "--set",
+        "grid.around=12",
+        "--set",
+        "grid.along=10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        stderr(&o),
+        "",
+        "--quiet prints nothing on stderr for a clean run"
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("status      complete"));
+    let o = run(&[
+        "check",
+        "--quiet",
+        "--scenario",
+        "cylinder",
+        "--set",
+        "pressure.p_kpa=0.1",
+    ]);
+    assert!(stderr(&o).contains("WARN"), "warnings stay: {}", stderr(&o));
+    let o = run(&["--quiet", "--verbose", "scenarios"]);
+    assert_eq!(o.status.code(), Some(2), "--quiet and --verbose conflict");
+    for shell in ["bash", "zsh", "fish"] {
+        let o = run(&["completions", shell]);
+        assert!(o.status.success(), "{shell}: {}", stderr(&o));
+        let script = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            script.contains("gastrosim") && script.contains("converge"),
+            "{shell}"
+        );
+    }
+    let first = dir.path().join("cell1");
+    let o = run(&[
+        "cell",
+        "--model",
+        "hh1952",
+        "--set",
+        "t_end_ms=8",
+        "--out",
+        first.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let again = dir.path().join("cell2");
+    let o = run(&[
+        "cell",
+        first.join("cell.toml").to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["cell.csv", "cell.toml"] {
+        assert_eq!(
+            std::fs::read(first.join(f)).unwrap(),
+            std::fs::read(again.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let o = run(&[
+        "cell",
+        first.join("cell.toml").to_str().unwrap(),
+        "--model",
+        "nagumo",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "a file and --model conflict");
+}

@@ -1,6 +1,6 @@
 //! The single-cell run of `gastrosim cell`: a model, its parameters and a stimulus train.
 
-use super::deprecated::{as_typed, rename_overrides, Deprecation, CELL_RENAMES};
+use super::deprecated::{as_typed, rename_keys, rename_overrides, Deprecation, CELL_RENAMES};
 use super::error::{finite_gt, invalid, param_error};
 use super::schema::CellKind;
 use super::{apply_override, ScenarioError};
@@ -54,6 +54,18 @@ impl Default for CellScenario {
     }
 }
 
+/// `extra` laid over `base`: tables merged key by key, any other value replaced.
+fn merge(base: &mut toml::Table, extra: toml::Table) {
+    for (k, v) in extra {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(e)) => merge(b, e),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 impl CellScenario {
     /// Defaults for a model, with `key=value` overrides.
     pub fn new(model: CellKind, overrides: &[String]) -> Result<Self, ScenarioError> {
@@ -66,12 +78,51 @@ impl CellScenario {
         overrides: &[String],
     ) -> Result<(Self, Vec<Deprecation>), ScenarioError> {
         let (renamed, deprecations) = rename_overrides(overrides, CELL_RENAMES);
-        Self::read_renamed(model, &renamed)
+        Self::read_renamed(model, toml::Table::new(), "cell", &renamed)
             .map(|s| (s, deprecations))
             .map_err(|e| as_typed(e, overrides, &renamed))
     }
 
-    fn read_renamed(model: CellKind, overrides: &[String]) -> Result<Self, ScenarioError> {
+    /// A cell experiment from the text of a `cell.toml` (the file every `gastrosim cell` run
+    /// writes; a key it lacks takes its model's default), with overrides, and the old key
+    /// names it used.
+    pub fn read_file(
+        text: &str,
+        source: &str,
+        overrides: &[String],
+    ) -> Result<(Self, Vec<Deprecation>), ScenarioError> {
+        let parse_err = |msg: String| ScenarioError::Parse {
+            source_name: Some(source.to_string()),
+            msg,
+        };
+        let mut file: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| parse_err(e.message().replace('\n', " ")))?;
+        let mut deprecations = rename_keys(&mut file, CELL_RENAMES);
+        let model: CellKind = match file.get("model") {
+            Some(v) => v.clone().try_into().map_err(|_| {
+                invalid(
+                    "model",
+                    v,
+                    "is not a cell model (smooth-muscle, hh1952, nagumo)".into(),
+                )
+            })?,
+            None => CellKind::SmoothMuscle,
+        };
+        let (renamed, notes) = rename_overrides(overrides, CELL_RENAMES);
+        deprecations.extend(notes);
+        Self::read_renamed(model, file, source, &renamed)
+            .map(|s| (s, deprecations))
+            .map_err(|e| as_typed(e, overrides, &renamed))
+    }
+
+    /// The model's defaults, then the keys of `file`, then the overrides.
+    fn read_renamed(
+        model: CellKind,
+        file: toml::Table,
+        source: &str,
+        overrides: &[String],
+    ) -> Result<Self, ScenarioError> {
         let mut base = Self {
             model,
             ..Self::default()
@@ -88,17 +139,18 @@ impl CellScenario {
                 start: 2.0,
             };
         }
-        let table: toml::Table = toml::Value::try_from(&base)
+        let mut table: toml::Table = toml::Value::try_from(&base)
             .ok()
             .and_then(|v| v.as_table().cloned())
             .unwrap_or_default();
+        merge(&mut table, file);
         let mut all = table.clone();
         for o in overrides {
             if o.split('=').next().map(str::trim) == Some("model") {
                 return Err(ScenarioError::Override {
                     arg: o.clone(),
                     why: format!(
-                        "the model is chosen by --model (here {}); use --model instead",
+                        "the model is chosen by --model or the file's `model` (here {}); use those instead",
                         toml::Value::try_from(model)
                             .ok()
                             .and_then(|v| v.as_str().map(str::to_string))
@@ -121,7 +173,7 @@ impl CellScenario {
             toml::Value::Table(all)
                 .try_into()
                 .map_err(|e: toml::de::Error| ScenarioError::Parse {
-                    source_name: Some("cell".into()),
+                    source_name: Some(source.into()),
                     msg: e.message().replace('\n', " "),
                 })?;
         s.validate()?;
@@ -197,5 +249,33 @@ impl CellScenario {
     /// The resolved experiment as TOML.
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_written_cell_toml_reads_back_and_a_partial_one_takes_its_models_defaults() {
+        let spec = CellScenario::new(CellKind::Hh1952, &["t_end_ms=12".into()]).unwrap();
+        let (again, notes) = CellScenario::read_file(&spec.to_toml(), "cell.toml", &[]).unwrap();
+        assert_eq!(again, spec);
+        assert!(notes.is_empty());
+        let (partial, notes) = CellScenario::read_file(
+            "model = \"hh1952\"\n[stimulus]\namplitude = 25.0\n",
+            "c.toml",
+            &["t_end_ms=5".into()],
+        )
+        .unwrap();
+        let defaults = CellScenario::new(CellKind::Hh1952, &[]).unwrap();
+        assert_eq!(partial.dt_ms, defaults.dt_ms);
+        assert_eq!(partial.stimulus.amplitude, 25.0);
+        assert_eq!(partial.t_end_ms, 5.0);
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        let e = CellScenario::read_file("model = \"heart\"\n", "c.toml", &[]).unwrap_err();
+        assert!(e.to_string().starts_with("model = "), "{e}");
+        let e = CellScenario::read_file("bogus = 1\n", "c.toml", &[]).unwrap_err();
+        assert!(e.to_string().contains("bogus"), "{e}");
     }
 }
