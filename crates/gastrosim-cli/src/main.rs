@@ -402,6 +402,9 @@ fn run_cmd(
                         per_layer(&e.activated_fraction, |a| format!("{a:.3}")),
                         e.activation_threshold
                     );
+                    for w in &e.warnings {
+                        println!("warning     {w}");
+                    }
                     for (name, p) in &e.probes {
                         println!(
                             "probe       {name:<12} node [{}, {}] ({}) activated at {}",

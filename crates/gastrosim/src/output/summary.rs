@@ -95,6 +95,10 @@ pub struct ElectroSummary {
     pub activated_area_by_time: BTreeMap<String, Vec<f64>>,
     /// Per probe: node and first activation time per layer (s; null if never).
     pub probes: BTreeMap<String, ProbeSummary>,
+    /// What the run's activation says that the user must know: a layer whose pacemakers did
+    /// not fire, or fired without a wave spreading from them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 /// One probe in the summary.
@@ -291,6 +295,63 @@ impl Summary {
     }
 }
 
+/// How long after its first pulse a pacemaker's wave must have spread before the run says
+/// it did not (ms): a front at the slowest conduction of the built-in settings (≈ 1 cm/s)
+/// crosses a few grid spacings in this time.
+const SPREAD_WAIT_MS: f64 = 200.0;
+
+/// How far (in grid spacings) from the stimulated nodes an activation must be to count as a
+/// wave rather than the electrotonic spread around the pacemaker.
+const SPREAD_HALO_SPACINGS: f64 = 3.0;
+
+/// A layer whose pacemakers did not fire, or fired without a wave leaving them, once the run
+/// has gone [`SPREAD_WAIT_MS`] past their first pulse.
+fn spread_warnings(tissue: &Tissue<Cell>, surf: &ReferenceSurface) -> Vec<String> {
+    let mut out = Vec::new();
+    let spacing = surf.nodal_areas().iter().sum::<f64>().sqrt() / (surf.grid.nodes() as f64).sqrt();
+    for (li, layer) in tissue.layers().iter().enumerate() {
+        let mut stimulated = std::collections::BTreeSet::new();
+        let mut first_end = f64::INFINITY;
+        for p in tissue.pacemakers().iter().filter(|p| p.layer == li) {
+            if p.train.count == 0 || p.train.amplitude == 0.0 {
+                continue;
+            }
+            stimulated.extend(p.nodes.iter().copied());
+            first_end = first_end.min(p.train.start + p.train.duration);
+        }
+        if stimulated.is_empty() || tissue.time() < first_end + SPREAD_WAIT_MS {
+            continue;
+        }
+        let act = layer.activation_times();
+        let activated = act.iter().filter(|a| !a.is_nan()).count();
+        let name = layer.kind().name();
+        // A wave has spread when a node more than a few grid spacings from every stimulated
+        // node activated (electrotonic spread alone reaches the first rings around them).
+        let halo = SPREAD_HALO_SPACINGS * spacing;
+        let spread = act.iter().enumerate().any(|(k, a)| {
+            !a.is_nan()
+                && !stimulated.contains(&k)
+                && stimulated
+                    .iter()
+                    .all(|&s| crate::vec3::norm(crate::vec3::sub(surf.x[k], surf.x[s])) > halo)
+        });
+        if activated == 0 {
+            out.push(format!(
+                "the {name} layer's pacemakers ({} nodes) did not fire: no node reached the activation threshold {:.2} (raise the pacemakers' amplitude_uA_per_cm2 or duration_ms)",
+                stimulated.len(),
+                tissue.threshold()
+            ));
+        } else if !spread {
+            out.push(format!(
+                "the {name} layer's pacemakers fired but no wave spread: {activated} nodes activated ({} stimulated), none farther than {SPREAD_HALO_SPACINGS} grid spacings (≈ {halo:.2} cm) from the pacemakers, {:.0} ms after the first pulse; the grid may be too coarse for this layer's front, or the pacemaker region too small to start one (docs/model.md, \"The §5.2 tissue setting\")",
+                stimulated.len(),
+                tissue.time() - first_end
+            ));
+        }
+    }
+    out
+}
+
 /// The electrical facts of a run: steps, limits, activated fractions and the probes'
 /// activation times (`probes`: name and node).
 pub fn electro_summary(
@@ -353,6 +414,7 @@ pub fn electro_summary(
             .collect(),
         activated_area_by_time: activated_area_by_time(tissue, surf),
         probes: probe_summary,
+        warnings: spread_warnings(tissue, surf),
     }
 }
 
@@ -385,4 +447,44 @@ fn activated_area_by_time(
     }
     out.insert("t_s".into(), times);
     out
+}
+
+#[cfg(test)]
+mod spread_tests {
+    use crate::run::run;
+    use crate::scenario::Scenario;
+    use crate::simulation::Silent;
+
+    fn warnings(extra: &[&str]) -> Vec<String> {
+        let mut set: Vec<String> = ["grid.around=32", "grid.along=32", "time.t_end_s=0.3"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        set.extend(extra.iter().map(|s| s.to_string()));
+        let scn = Scenario::builtin("waves", &set).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let out = run(&scn, dir.path(), &mut Silent).unwrap();
+        out.summary.electro.unwrap().warnings
+    }
+
+    #[test]
+    fn a_run_says_when_pacemakers_did_not_fire_or_no_wave_spread() {
+        assert!(warnings(&[]).is_empty(), "{:?}", warnings(&[]));
+        let w = warnings(&[
+            "pacemaker.0.amplitude_uA_per_cm2=0.001",
+            "pacemaker.1.amplitude_uA_per_cm2=0.001",
+        ]);
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(w.iter().all(|w| w.contains("did not fire")), "{w:?}");
+        let w = warnings(&[
+            "pacemaker.0.radius_cm=0.3",
+            "pacemaker.0.amplitude_uA_per_cm2=30",
+            "pacemaker.1.radius_cm=0.3",
+            "pacemaker.1.amplitude_uA_per_cm2=30",
+        ]);
+        assert!(
+            !w.is_empty() && w.iter().all(|w| w.contains("fired but no wave spread")),
+            "{w:?}"
+        );
+    }
 }
