@@ -341,6 +341,20 @@ mod tests {
         Scenario::builtin("cylinder", &set).unwrap()
     }
 
+    /// The same fields, in the same order, bit for bit.
+    fn assert_same_fields(a: &[Field], b: &[Field], what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        for (a, b) in a.iter().zip(b) {
+            assert_eq!(a.name, b.name, "{what}");
+            let same = a
+                .values
+                .iter()
+                .zip(&b.values)
+                .all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "{what}: {}", a.name);
+        }
+    }
+
     #[test]
     fn a_live_run_ends_where_the_run_ends_with_the_same_fields() {
         let scn = cylinder(&[]);
@@ -352,15 +366,7 @@ mod tests {
         assert_eq!(ended.status, run.summary.status);
         assert_eq!(live.steps(), run.summary.steps);
         assert_eq!(live.positions(), &run.x[..]);
-        for (a, b) in live.fields().iter().zip(&run.fields) {
-            assert_eq!(a.name, b.name);
-            let same = a
-                .values
-                .iter()
-                .zip(&b.values)
-                .all(|(x, y)| x.to_bits() == y.to_bits());
-            assert!(same, "{}", a.name);
-        }
+        assert_same_fields(&live.fields(), &run.fields, "live vs run");
     }
 
     #[test]
@@ -471,14 +477,7 @@ mod tests {
             while !second.step(1000) {}
             assert_eq!(second.steps(), whole.steps(), "case {k}");
             assert_eq!(second.positions(), whole.positions(), "case {k}");
-            for (a, b) in second.fields().iter().zip(whole.fields()) {
-                let same = a
-                    .values
-                    .iter()
-                    .zip(&b.values)
-                    .all(|(x, y)| x.to_bits() == y.to_bits());
-                assert!(same, "case {k}: {}", a.name);
-            }
+            assert_same_fields(&second.fields(), &whole.fields(), &format!("case {k}"));
             assert_eq!(
                 second.probes().to_csv(),
                 whole.probes().to_csv(),

@@ -268,10 +268,8 @@ impl ProbeRecorder {
 
 impl<M: Model> Callback<M> for ProbeRecorder {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
-        let nodes = std::mem::take(&mut self.nodes);
         self.table()
-            .record(model, &nodes, units::to_seconds(clock.t));
-        self.nodes = nodes;
+            .record(model, &self.nodes, units::to_seconds(clock.t));
         Ok(Control::Continue)
     }
     fn resume(&mut self, model: &mut M, _clock: &Clock) -> Next {
