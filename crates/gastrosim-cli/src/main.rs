@@ -107,9 +107,9 @@ enum Cmd {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// Refine a scenario in space or in time (2–3 levels) and report, for its outputs, the
+    /// Refine a scenario in space, in time or in its electrical grid (2–3 levels) and report, for its outputs, the
     /// observed order and the grid convergence index (GCI): `converge.json`, `converge.csv`
-    /// and a table; each level's run in `<out>/<space|time>-<k>`.
+    /// and a table; each level's run in `<out>/<space|time|electrical-grid>-<k>`.
     Converge {
         /// Scenario file (TOML), or a built-in name with --scenario (default: the default
         /// scenario).
@@ -120,7 +120,9 @@ enum Cmd {
         /// Override a scenario value of the coarsest level (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// What to refine: `space` (the grid) or `time` (every step).
+        /// What to refine: `space` (the grid), `time` (every step) or `electrical-grid`
+        /// (`grid.electro_refinement` of a coupled run: its electrical layers' grid, the
+        /// mechanics grid fixed; an integer ratio).
         #[arg(long = "in", default_value = "space")]
         axis: String,
         /// Number of levels (2 or 3).
@@ -541,7 +543,12 @@ fn converge_cmd(
     let axis = match axis {
         "space" => Axis::Space,
         "time" => Axis::Time,
-        other => return Err(bad(format!("--in {other}: must be space or time"))),
+        "electrical-grid" => Axis::ElectricalGrid,
+        other => {
+            return Err(bad(format!(
+                "--in {other}: must be space, time or electrical-grid"
+            )))
+        }
     };
     if let Some(t) = times_s.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
         return Err(bad(format!("--times {t}: times must be finite and ≥ 0 s")));
@@ -652,7 +659,7 @@ fn converge_cmd(
             "            {bounded} of them with an observed order more than 10 % from the formal order {} ({}): their GCI uses Fs = 3 and an order of at most {} (Roy 2005); an order far above it means the coarsest level is outside the asymptotic range",
             axis.formal_order(),
             match axis {
-                Axis::Space => "space",
+                Axis::Space | Axis::ElectricalGrid => "space",
                 Axis::Time => "time, the splitting",
             },
             axis.formal_order()
@@ -943,6 +950,14 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
             if let Some((dt, layers)) = &c.electro {
                 let names: Vec<&str> = layers.iter().map(|l| l.name()).collect();
                 line += &format!(", layers {} (reaction step {dt} ms)", names.join(", "));
+                let r = c.scenario.grid.electro_refinement.unwrap_or(1);
+                if r > 1 {
+                    let f = gastrosim::transfer::GridTransfer::refine(g, r);
+                    line += &format!(
+                        " on an electrical grid of {} × {} (refined by {r})",
+                        f.n1, f.n2
+                    );
+                }
             }
             line += &format!(", memory ≈ {:.2} GB", c.memory.total() / 1e9);
             println!("{line}");

@@ -47,6 +47,7 @@ pub mod scenario;
 pub mod simulation;
 pub mod state;
 pub mod surface;
+pub mod transfer;
 pub mod units;
 pub mod vec3;
 pub mod verify;

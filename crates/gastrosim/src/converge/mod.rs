@@ -8,13 +8,16 @@
 //! step measure is `h = 1/√(around × along)`, so the effective ratios are exact). Time
 //! refines every step of the run by the ratio: `electro.dt_ms`, and the mechanics step
 //! (`time.dt_s` when set, otherwise the safety factor of the automatic step,
-//! `time.coupled_safety` for a coupled run and `time.safety` for a dynamic one).
+//! `time.coupled_safety` for a coupled run and `time.safety` for a dynamic one). The
+//! electrical grid refines `grid.electro_refinement` only (an integer ratio; a coupled run's
+//! electrical layers on a finer grid of their own, the mechanics grid fixed), which separates
+//! the electrical share of the space error from the mechanics' share.
 //!
 //! The outputs of a level come from its `summary.json`: the final volume; the activated
 //! area of each layer at the requested times; the activation time of each layer at each
 //! probe; and, for every region and for the whole surface, the largest value over the run of
-//! `T_c`, `Ta_c`, `Ta_l`, `lambda_c`, `lambda_l`, `phi_c`, `phi_l` (over the output times of
-//! a coupled run; of the final state otherwise).
+//! `T_c`, `Ta_c`, `Ta_l`, `lambda_c`, `lambda_l`, `phi_c`, `phi_l` (sampled every
+//! `output.peaks_every_ms` in a coupled run; of the final state otherwise).
 
 pub mod gci;
 
@@ -35,6 +38,8 @@ pub enum Axis {
     Space,
     /// The time steps.
     Time,
+    /// The electrical layers' grid at a fixed mechanics grid (`grid.electro_refinement`).
+    ElectricalGrid,
 }
 
 impl Axis {
@@ -43,7 +48,7 @@ impl Axis {
     /// coupled step).
     pub fn formal_order(self) -> f64 {
         match self {
-            Axis::Space => 2.0,
+            Axis::Space | Axis::ElectricalGrid => 2.0,
             Axis::Time => 1.0,
         }
     }
@@ -53,6 +58,7 @@ impl Axis {
         match self {
             Axis::Space => "space",
             Axis::Time => "time",
+            Axis::ElectricalGrid => "electrical-grid",
         }
     }
 }
@@ -130,6 +136,23 @@ pub fn levels(scn: &Scenario, plan: &Plan) -> Result<Vec<Level>, ConvergeError> 
     }
     let r = plan.ratio;
     let g = scn.resolved_grid()?;
+    let r0 = scn.grid.electro_refinement.unwrap_or(1);
+    if plan.axis == Axis::ElectricalGrid {
+        if r.fract() != 0.0 {
+            return Err(plan_error(
+                "--ratio",
+                r,
+                "must be a whole number (2, 3 or 4) for --in electrical-grid",
+            ));
+        }
+        if scn.time.mode != TimeMode::Electromechanical {
+            return Err(plan_error(
+                "--in",
+                "electrical-grid",
+                "refines an electromechanical run's electrical grid; this scenario is not one (use --in space)",
+            ));
+        }
+    }
     let mut out = Vec::new();
     for k in 0..plan.levels {
         let f = r.powi(k as i32);
@@ -146,6 +169,13 @@ pub fn levels(scn: &Scenario, plan: &Plan) -> Result<Vec<Level>, ConvergeError> 
                 )
             }
             Axis::Time => time_overrides(scn, f)?,
+            Axis::ElectricalGrid => {
+                let e = r0 * f.round() as usize;
+                (
+                    vec![format!("grid.electro_refinement={e}")],
+                    1.0 / (e as f64 * ((g.n1 * g.n2) as f64).sqrt()),
+                )
+            }
         };
         out.push(Level {
             index: k,
@@ -570,4 +600,55 @@ fn combine(lv: &[Level], per_level: &[BTreeMap<String, Metric>], formal_order: f
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(axis: Axis, ratio: f64) -> Plan {
+        Plan {
+            axis,
+            levels: 3,
+            ratio,
+            times_s: Vec::new(),
+            reuse: true,
+        }
+    }
+
+    #[test]
+    fn the_electrical_grid_axis_refines_only_the_electrical_grid() {
+        let scn = Scenario::builtin(
+            "electromechanical",
+            &[
+                "grid.around=20".into(),
+                "grid.along=30".into(),
+                "grid.electro_refinement=1".into(),
+            ],
+        )
+        .unwrap();
+        let lv = levels(&scn, &plan(Axis::ElectricalGrid, 2.0)).unwrap();
+        let o: Vec<_> = lv.iter().map(|l| l.overrides.join(" ")).collect();
+        assert_eq!(
+            o,
+            [
+                "grid.electro_refinement=1",
+                "grid.electro_refinement=2",
+                "grid.electro_refinement=4"
+            ]
+        );
+        // The step measure halves with each level.
+        assert!((lv[0].h / lv[1].h - 2.0).abs() < 1e-12 && (lv[1].h / lv[2].h - 2.0).abs() < 1e-12);
+        // From a refined scenario, the levels multiply its factor.
+        let scn3 =
+            Scenario::builtin("electromechanical", &["grid.electro_refinement=3".into()]).unwrap();
+        let lv = levels(&scn3, &plan(Axis::ElectricalGrid, 2.0)).unwrap();
+        assert_eq!(lv[2].overrides, ["grid.electro_refinement=12"]);
+        // Whole ratios only, coupled runs only.
+        let e = levels(&scn, &plan(Axis::ElectricalGrid, 1.5)).unwrap_err();
+        assert!(e.to_string().contains("whole number"), "{e}");
+        let waves = Scenario::builtin("waves", &[]).unwrap();
+        let e = levels(&waves, &plan(Axis::ElectricalGrid, 2.0)).unwrap_err();
+        assert!(e.to_string().contains("electromechanical"), "{e}");
+    }
 }

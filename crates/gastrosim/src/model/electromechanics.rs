@@ -17,6 +17,12 @@
 //! 4. feedback: every `feedback_every` macro steps the propagation operators are
 //!    re-assembled on `x_{n+1}`.
 //!
+//! **An electrical grid of its own** (`grid.electro_refinement = r > 1`): the tissue runs on
+//! the mechanics grid refined by `r` ([`crate::transfer`]). Step 4 assembles the operators on
+//! the refined surface `X_f + P(x − X)`; step 2 computes `T^a` at the electrical nodes and
+//! restricts it by the area-weighted full weighting `R` (which keeps its area integral). The
+//! outputs show the electrical fields at the common nodes.
+//!
 //! The splitting is first order in `Δ` (Lie); the measured order is in
 //! `docs/verification.md`. The mechanics step is limited by the elastic stability limit only
 //! (measured by power iteration, re-measured every `recheck_every` macro steps; the step is
@@ -36,6 +42,7 @@ use super::{
 use crate::electro::{Cell, ElectroError, LayerKind, Tissue};
 use crate::mechanics::{ActiveLaw, Budget, MechanicsError, MembraneStepper, Mode, Pressure};
 use crate::state::{State, StateError};
+use crate::transfer::ElectroGrid;
 use crate::vec3::V3;
 
 /// Why a coupled step failed.
@@ -105,6 +112,14 @@ pub struct Electromechanics {
     checked: [f64; 3],
     /// Times the step was halved for unresolved velocities.
     halvings: u64,
+    /// The electrical layers' own grid (`None`: the mechanics grid).
+    egrid: Option<ElectroGrid>,
+    /// Scratch of the refined grid: positions, the coarse displacement, `T^a` of one layer
+    /// at the electrical nodes and restricted.
+    fine_x: Vec<V3>,
+    disp: Vec<V3>,
+    fine_ta: Vec<f64>,
+    coarse_ta: Vec<f64>,
 }
 
 /// The macro step for a wanted mechanics step `want` and the tissue step `dt_ep` (ms):
@@ -156,12 +171,13 @@ impl Electromechanics {
     /// `n_ep` tissue steps and `n_mech` mechanics steps of the same total length (see
     /// [`macro_step`]) for the wanted mechanics step, the requested one or `safety` × the
     /// measured limit: the mechanics step never exceeds it. `reference` are the reference
-    /// positions (cm).
+    /// positions (cm). With `egrid` the tissue lives on that refined grid.
     pub fn new(
         mut stepper: MembraneStepper,
         tissue: Tissue<Cell>,
         p: CouplingParams,
         reference: Vec<V3>,
+        egrid: Option<ElectroGrid>,
     ) -> Result<Self, CouplingError> {
         stepper.set_pressure(p.pressure);
         stepper.set_force_length(p.active.force_length());
@@ -211,6 +227,11 @@ impl Electromechanics {
             e0,
             checked: [e0, 0.0, 0.0],
             halvings: 0,
+            egrid,
+            fine_x: Vec::new(),
+            disp: Vec::new(),
+            fine_ta: Vec::new(),
+            coarse_ta: vec![0.0; n],
             stepper,
             tissue,
         };
@@ -230,6 +251,22 @@ impl Electromechanics {
     /// The tissue.
     pub fn tissue(&self) -> &Tissue<Cell> {
         &self.tissue
+    }
+
+    /// Reference positions of the mechanics nodes (cm).
+    pub fn reference(&self) -> &[V3] {
+        &self.reference
+    }
+
+    /// The electrical layers' own grid, if they have one.
+    pub fn electro_grid(&self) -> Option<&ElectroGrid> {
+        self.egrid.as_ref()
+    }
+
+    /// The electrical node that shows mechanics node `k`.
+    #[inline]
+    fn electrical_node(&self, k: usize) -> usize {
+        self.egrid.as_ref().map_or(k, |g| g.transfer.fine_of(k))
     }
 
     /// Mechanics step (ms).
@@ -310,7 +347,24 @@ impl Electromechanics {
     fn reassemble(&mut self) {
         self.x_feedback.clear();
         self.x_feedback.extend_from_slice(self.stepper.positions());
-        self.tissue.update_geometry(&self.x_feedback);
+        self.assemble_on_feedback();
+    }
+
+    /// Assemble the propagation operators on `x_feedback` (prolonged to the electrical grid).
+    fn assemble_on_feedback(&mut self) {
+        match &self.egrid {
+            None => self.tissue.update_geometry(&self.x_feedback),
+            Some(g) => {
+                g.transfer.prolong_positions(
+                    &self.x_feedback,
+                    &self.reference,
+                    &g.surface.x,
+                    &mut self.disp,
+                    &mut self.fine_x,
+                );
+                self.tissue.update_geometry(&self.fine_x);
+            }
+        }
     }
 
     /// Compute `T^a([Ca²⁺])` from the tissue's calcium into `self.ta`, and the largest
@@ -329,11 +383,15 @@ impl Electromechanics {
                 continue;
             };
             let layer = &self.tissue.layers()[l];
-            for (k, t) in self.ta.iter_mut().enumerate() {
+            // T^a at the electrical nodes (restricted to the mechanics grid if it is not).
+            let egrid = self.egrid.as_ref();
+            let grid = egrid.map_or(self.stepper.membrane().grid, |g| g.transfer.fine());
+            self.fine_ta.resize(grid.nodes(), 0.0);
+            for (k, t) in self.fine_ta.iter_mut().enumerate() {
                 let c = layer.state_at(v, k);
                 let ta = law.tension(c);
                 if !ta.is_finite() {
-                    let (i, j) = self.stepper.membrane().grid.ij(k);
+                    let (i, j) = grid.ij(k);
                     return Err(CouplingError::Active {
                         layer: layer.kind(),
                         t: self.tissue.time(),
@@ -343,6 +401,16 @@ impl Electromechanics {
                         ca: c,
                     });
                 }
+                *t = ta;
+            }
+            let ta = match egrid {
+                None => &self.fine_ta,
+                Some(g) => {
+                    g.transfer.restrict(&self.fine_ta, &mut self.coarse_ta);
+                    &self.coarse_ta
+                }
+            };
+            for (k, (t, &ta)) in self.ta.iter_mut().zip(ta).enumerate() {
                 t[slot] = ta;
                 let applied = ta * fl.factor(self.stretch[k][slot]);
                 if applied > self.max_active[slot] {
@@ -413,7 +481,14 @@ impl Model for Electromechanics {
             &self.reference,
             self.stepper.positions(),
         );
-        f.extend(electro_fields(&self.tissue));
+        let mut e = electro_fields(&self.tissue);
+        if let Some(g) = &self.egrid {
+            for field in &mut e {
+                let fine = std::mem::take(&mut field.values);
+                g.transfer.inject(&fine, &mut field.values);
+            }
+        }
+        f.extend(e);
         f.extend(active_fields(&self.applied_active_forces()));
         f
     }
@@ -431,7 +506,7 @@ impl Model for Electromechanics {
         for &k in nodes {
             // The applied force at the probe node only (the node fields hold its stretches).
             let ta = fl.applied(self.ta[k], [nf.lambda_c[k], nf.lambda_l[k]]);
-            layer_values(&self.tissue, k, Some(ta), out);
+            layer_values(&self.tissue, self.electrical_node(k), Some(ta), out);
             membrane_values(&nf, k, out);
         }
     }
@@ -444,7 +519,12 @@ impl Model for Electromechanics {
         SummaryScalars::of_membrane(&self.stepper, &self.reference, None)
     }
     fn work(&self) -> f64 {
-        let n = self.stepper.membrane().grid.nodes() * self.tissue.layers().len();
+        let n = self
+            .tissue
+            .layers()
+            .iter()
+            .map(|l| l.phi().len())
+            .sum::<usize>();
         n as f64 * self.tissue.steps() as f64
     }
     fn save_state(&self) -> State {
@@ -495,7 +575,7 @@ impl Model for Electromechanics {
         }
         self.x_feedback = x_feedback;
         if self.feedback && !self.x_feedback.is_empty() {
-            self.tissue.update_geometry(&self.x_feedback);
+            self.assemble_on_feedback();
         }
         Ok(())
     }

@@ -459,6 +459,18 @@ mod tests {
                     "time.t_end_s=0.004".into(),
                     "grid.around=16".into(),
                     "grid.along=16".into(),
+                    "grid.electro_refinement=1".into(),
+                ],
+            )
+            .unwrap(),
+            // The electrical layers on a grid of their own.
+            Scenario::builtin(
+                "electromechanical",
+                &[
+                    "time.t_end_s=0.004".into(),
+                    "grid.around=12".into(),
+                    "grid.along=12".into(),
+                    "grid.electro_refinement=2".into(),
                 ],
             )
             .unwrap(),

@@ -50,7 +50,14 @@ pub fn estimate_memory(scn: &Scenario) -> Result<MemoryEstimate, RunError> {
         (Some(e), TimeMode::Frozen | TimeMode::Electromechanical) => e.layers.len(),
         _ => 0,
     };
-    let mut models = layers as f64 * LAYER_BYTES_PER_NODE * n;
+    // The electrical layers may run on a refined grid of their own.
+    let r = scn.grid.electro_refinement.unwrap_or(1).max(1);
+    let ne = if r > 1 && scn.time.mode == TimeMode::Electromechanical {
+        crate::transfer::GridTransfer::refine(g, r).nodes() as f64
+    } else {
+        n
+    };
+    let mut models = layers as f64 * LAYER_BYTES_PER_NODE * ne;
     if scn.time.mode != TimeMode::Frozen {
         models += MECHANICS_BYTES_PER_NODE * n;
     }

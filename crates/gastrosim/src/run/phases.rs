@@ -495,6 +495,30 @@ fn coupled_pressure(
     Pressure { law, ramp: 0.0 }
 }
 
+/// The electrical summary of a coupled run, measured on the electrical grid (activated areas
+/// with its own nodal areas; probes at their common nodes, reported by their mechanics node).
+pub(crate) fn coupled_electro_summary(
+    em: &Electromechanics,
+    probes: &[(String, usize)],
+    surf: &ReferenceSurface,
+) -> crate::output::summary::ElectroSummary {
+    let Some(g) = em.electro_grid() else {
+        return electro_summary(em.tissue(), probes, surf);
+    };
+    let fine: Vec<(String, usize)> = probes
+        .iter()
+        .map(|(n, k)| (n.clone(), g.transfer.fine_of(*k)))
+        .collect();
+    let mut e = electro_summary(em.tissue(), &fine, &g.surface);
+    for (name, k) in probes {
+        if let Some(p) = e.probes.get_mut(name) {
+            let (i, j) = surf.grid.ij(*k);
+            p.node = [i, j];
+        }
+    }
+    e
+}
+
 /// Couple an inflated membrane to the scenario's tissue (built on the inflated surface).
 pub(crate) fn couple(
     scn: &Scenario,
@@ -502,7 +526,21 @@ pub(crate) fn couple(
     inflated: Inflated,
 ) -> Result<Electromechanics, RunError> {
     let e = scn.electro.clone().unwrap_or_default();
-    let tissue = scn.tissue(surf, inflated.stepper.positions())?;
+    let egrid = scn.electro_grid(surf)?;
+    let tissue = match &egrid {
+        None => scn.tissue(surf, inflated.stepper.positions())?,
+        Some(g) => {
+            let (mut disp, mut x) = (Vec::new(), Vec::new());
+            g.transfer.prolong_positions(
+                inflated.stepper.positions(),
+                &surf.x,
+                &g.surface.x,
+                &mut disp,
+                &mut x,
+            );
+            scn.tissue_on(surf, Some(g), &x)?
+        }
+    };
     let pressure = coupled_pressure(scn, &inflated.stepper, inflated.volume, inflated.pressure);
     let params = CouplingParams {
         active: scn.active,
@@ -512,20 +550,21 @@ pub(crate) fn couple(
         feedback: e.stretch_feedback,
         feedback_interval: e.feedback_interval_ms,
     };
-    Electromechanics::new(inflated.stepper, tissue, params, surf.x.clone()).map_err(|err| match err
-    {
-        CouplingError::Mechanics(m @ MechanicsError::StepTooLarge { .. }) => {
-            step_too_large(m, "time.dt_s")
+    Electromechanics::new(inflated.stepper, tissue, params, surf.x.clone(), egrid).map_err(|err| {
+        match err {
+            CouplingError::Mechanics(m @ MechanicsError::StepTooLarge { .. }) => {
+                step_too_large(m, "time.dt_s")
+            }
+            other => RunError::Failed {
+                message: other.describe(&Context {
+                    scn,
+                    surf,
+                    phase: Phase::Coupled,
+                }),
+                summary_written: false,
+                source: Some(Box::new(other)),
+            },
         }
-        other => RunError::Failed {
-            message: other.describe(&Context {
-                scn,
-                surf,
-                phase: Phase::Coupled,
-            }),
-            summary_written: false,
-            source: Some(Box::new(other)),
-        },
     })
 }
 
@@ -739,6 +778,16 @@ pub(super) fn run_electromechanical(
         em.dt_mech(),
         em.start_limit(),
     ));
+    if let Some(g) = em.electro_grid() {
+        let f = g.transfer.fine();
+        obs.note(&format!(
+            "electrical grid {} × {} ({} nodes): the mechanics grid refined by {}",
+            f.n1,
+            f.n2,
+            f.nodes(),
+            g.transfer.factor()
+        ));
+    }
     layer_notes(em.tissue(), obs);
     if let Some(why) = ill_posed(&resolved) {
         obs.note(&format!(
@@ -812,7 +861,7 @@ pub(super) fn run_electromechanical(
         energy_balance_residual,
         regions_over_run: envelope,
     };
-    let electro = electro_summary(em.tissue(), &probes, &surf);
+    let electro = coupled_electro_summary(&em, &probes, &surf);
     c.conclude(
         surf,
         &em,

@@ -17,6 +17,7 @@ use crate::electro::{
 use crate::geometry::{self, Band, ReferenceSurface, Sides};
 use crate::grid::Grid;
 use crate::mechanics::{Bending, EndCondition, Membrane, Pressure, PressureLaw};
+use crate::transfer::{ElectroGrid, GridTransfer};
 use crate::units;
 use crate::vec3::{norm, sub, V3};
 
@@ -58,6 +59,7 @@ impl Scenario {
             around: Some(g.n1),
             along: Some(g.n2),
             spacing_cm: self.grid.spacing_cm,
+            electro_refinement: self.grid.electro_refinement,
         };
         Ok(s)
     }
@@ -159,11 +161,45 @@ impl Scenario {
         build_cell(e.model, &e.smooth_muscle, &e.hh1952, &e.nagumo, "electro.")
     }
 
+    /// The electrical layers' own grid, when `grid.electro_refinement = r > 1`: the same
+    /// parametrisation as `surf` on the grid refined by `r`, and the transfers between the
+    /// two ([`crate::transfer`]).
+    pub fn electro_grid(
+        &self,
+        surf: &ReferenceSurface,
+    ) -> Result<Option<ElectroGrid>, ScenarioError> {
+        let r = self.grid.electro_refinement.unwrap_or(1);
+        if r <= 1 {
+            return Ok(None);
+        }
+        let fine = self.surface_on(GridTransfer::refine(surf.grid, r))?;
+        let transfer = GridTransfer::new(surf.grid, r, fine.nodal_areas());
+        Ok(Some(ElectroGrid {
+            surface: fine,
+            transfer,
+        }))
+    }
+
     /// Build the tissue on the surface `x` (positions, cm) of `surf`.
     pub fn tissue(&self, surf: &ReferenceSurface, x: &[V3]) -> Result<Tissue<Cell>, ScenarioError> {
+        self.tissue_on(surf, None, x)
+    }
+
+    /// Build the tissue on the electrical grid: `surf` itself when `electro` is `None`,
+    /// otherwise `electro`'s refined grid, with `x` the positions (cm) on that grid.
+    /// Pacemakers and probes are located on the mechanics surface `surf`; a pacemaker takes
+    /// the electrical nodes within its radius of its centre.
+    pub fn tissue_on(
+        &self,
+        surf: &ReferenceSurface,
+        electro: Option<&ElectroGrid>,
+        x: &[V3],
+    ) -> Result<Tissue<Cell>, ScenarioError> {
         let e = self.electro.clone().unwrap_or_default();
         let cell = self.cell()?;
-        let grid = surf.grid;
+        let esurf = electro.map_or(surf, |g| &g.surface);
+        let fine_of = |k: usize| electro.map_or(k, |g| g.transfer.fine_of(k));
+        let grid = esurf.grid;
         let layers: Vec<Layer<Cell>> = e
             .layers
             .iter()
@@ -229,10 +265,10 @@ impl Scenario {
             let centre = p.at.resolve(surf, &format!("pacemaker[{k}]"))?;
             let c = surf.x[centre];
             let mut nodes: Vec<usize> = (0..grid.nodes())
-                .filter(|&n| norm(sub(surf.x[n], c)) <= p.radius_cm)
+                .filter(|&n| norm(sub(esurf.x[n], c)) <= p.radius_cm)
                 .collect();
             if nodes.is_empty() {
-                nodes.push(centre);
+                nodes.push(fine_of(centre));
             }
             let layer = e.layers.iter().position(|&l| l == p.layer).unwrap_or(0);
             let train = StimulusTrain {

@@ -100,6 +100,7 @@ mod tests {
             around: None,
             along: None,
             spacing_cm: Some(0.5),
+            electro_refinement: None,
         };
         let g = s2.resolved_grid().unwrap();
         let r = s.geometry.radius_cm.unwrap();

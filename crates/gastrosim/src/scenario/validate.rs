@@ -48,6 +48,24 @@ impl Scenario {
         if let Some(h) = g.spacing_cm {
             finite_gt("grid.spacing_cm", h, 0.0)?;
         }
+        if let Some(r) = g.electro_refinement {
+            if !(1..=16).contains(&r) {
+                return Err(invalid(
+                    "grid.electro_refinement",
+                    r,
+                    "must be an integer in [1, 16]".into(),
+                ));
+            }
+            if r > 1 && self.time.mode != TimeMode::Electromechanical {
+                return Err(invalid(
+                    "grid.electro_refinement",
+                    r,
+                    "applies to electromechanical runs only (a run on a fixed surface refines \
+                     its one grid with grid.around and grid.along)"
+                        .into(),
+                ));
+            }
+        }
         let t = &self.time;
         if let Some(dt) = t.dt_s {
             finite_gt("time.dt_s", dt, 0.0)?;

@@ -147,6 +147,11 @@ pub struct GridSpec {
     /// from the mean meridian length when those are not given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spacing_cm: Option<f64>,
+    /// The electrical layers' grid: the mechanics grid refined by this integer factor in
+    /// both directions (`r·around × r·(along − 1) + 1` nodes), electromechanical runs only.
+    /// Default 1 (one grid).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub electro_refinement: Option<usize>,
 }
 
 /// Pressure law names.

@@ -4,6 +4,7 @@
 mod coupling;
 mod electro;
 mod mechanics;
+mod refinement;
 mod stability;
 
 pub(super) use super::fixtures::{newton2, ring_means};
