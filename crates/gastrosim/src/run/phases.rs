@@ -21,7 +21,9 @@ use crate::simulation::{
 };
 use crate::state::State;
 use crate::units;
-use crate::writers::{write_maps, FrameWriter, MapsWriter, ProbeWriter, RegionsWriter};
+use crate::writers::{
+    write_maps, EnvelopeRecorder, FrameWriter, MapsWriter, ProbeWriter, RegionsWriter,
+};
 use std::path::Path;
 use std::time::Instant;
 
@@ -796,7 +798,7 @@ pub(super) fn run_electromechanical(
     }
     let every = o.every_s.map_or(f64::INFINITY, |s| s * units::SECOND);
     let t_end_s = resolved.time.t_end_s;
-    let mut regions = RegionsWriter::new(out, &surf);
+    let mut peaks = EnvelopeRecorder::new(&surf);
     let (em, outcome) = {
         let mut sim = timed_loop(&resolved, em);
         if !probes.is_empty() {
@@ -812,7 +814,8 @@ pub(super) fn run_electromechanical(
         if o.vtk {
             sim.add_callback(Schedule::every_ms(every), FrameWriter::new(out, &surf));
         }
-        sim.add_callback(Schedule::every_ms(every), &mut regions);
+        sim.add_callback(Schedule::every_ms(every), RegionsWriter::new(out, &surf));
+        sim.add_callback(Schedule::every_ms(o.peaks_every_ms), &mut peaks);
         #[cfg(feature = "plots")]
         if o.figures {
             sim.add_callback(
@@ -842,8 +845,8 @@ pub(super) fn run_electromechanical(
         run_reporting(sim, obs, "coupled", Goal::Time(t_end_s), &session)?
     };
     let (budget, energy_change, energy_balance_residual) = em.energy_balance();
-    let envelope = regions.envelope().regions.clone();
-    drop(regions);
+    let envelope = peaks.envelope().regions.clone();
+    drop(peaks);
     let coupling = CouplingSummary {
         inflation_steps,
         inflation_residual,

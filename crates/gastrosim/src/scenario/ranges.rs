@@ -344,6 +344,13 @@ pub const PLAUSIBLE: &[Range] = &[
         "a sampling interval",
     ),
     r(
+        "output.peaks_every_ms",
+        1e-6,
+        1e9,
+        "ms",
+        "a sampling interval",
+    ),
+    r(
         "output.animation_every_s",
         1e-9,
         1e6,

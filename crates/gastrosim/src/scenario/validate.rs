@@ -102,6 +102,7 @@ impl Scenario {
             finite_ge(&format!("output.maps_at_s[{k}]"), t, 0.0)?;
         }
         finite_gt("output.probe_every_ms", self.output.probe_every_ms, 0.0)?;
+        finite_gt("output.peaks_every_ms", self.output.peaks_every_ms, 0.0)?;
         self.validate_electro()?;
         self.validate_probes()?;
         super::ranges::check_plausible(self)?;

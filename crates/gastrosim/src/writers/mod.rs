@@ -6,7 +6,8 @@
 //! | [`FrameWriter`] | `fields.pvd`, `fields/frame_*.vts` | start, every `output.every_s`, end |
 //! | [`ProbeWriter`] | `probes.csv` (and `figures/probes.png`) | start, every `output.probe_every_ms` |
 //! | [`ProbeRecorder`] | the same samples in memory (a [`crate::run::Live`] run) | start, every `output.probe_every_ms` |
-//! | [`RegionsWriter`] | `regions_time.csv` (+ the envelope of `regions_over_run.csv`) | start, every `output.every_s`, end |
+//! | [`RegionsWriter`] | `regions_time.csv` | start, every `output.every_s`, end |
+//! | [`EnvelopeRecorder`] | the envelope of `regions_over_run.csv` and `summary.json` | start, every `output.peaks_every_ms`, end |
 //! | [`MapsWriter`] | `maps/t_<time>s/*.png`, `maps/*.png` (and the Fig. 2 analogues) | at `output.maps_at_s`, end |
 //! | [`AnimationWriter`] | `figures/animation.gif` | start, every `output.animation_every_s` |
 //!
@@ -23,7 +24,7 @@ mod figures;
 pub use frames::FrameWriter;
 pub use maps::{write_maps, MapsWriter};
 pub use probes::{ProbeRecorder, ProbeTable, ProbeWriter, TracesFigure};
-pub use regions::RegionsWriter;
+pub use regions::{EnvelopeRecorder, RegionsWriter};
 
 #[cfg(feature = "plots")]
 pub use figures::{field_figures, AnimationWriter};

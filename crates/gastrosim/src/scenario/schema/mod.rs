@@ -296,6 +296,9 @@ pub struct OutputSpec {
     pub maps_at_s: Vec<f64>,
     /// Sampling interval of `probes.csv` (ms).
     pub probe_every_ms: f64,
+    /// Electromechanical runs: sampling interval of the per-region envelope over the run
+    /// (`regions_over_run.csv`, `summary.json` → `coupling.regions_over_run`) (ms).
+    pub peaks_every_ms: f64,
     /// Electromechanical runs: write `figures/` (Fig. 1 and Fig. 2 analogues as 3D views and
     /// envelopes, probe traces, an animation of the output frames).
     pub figures: bool,
@@ -316,6 +319,7 @@ impl Default for OutputSpec {
             maps: true,
             maps_at_s: Vec::new(),
             probe_every_ms: 1.0,
+            peaks_every_ms: 1.0,
             figures: true,
             animation_every_s: 0.04,
             checkpoint: true,
