@@ -571,26 +571,50 @@ fn verify_prints_a_table_and_rejects_an_unknown_case() {
 #[test]
 fn a_coupled_run_that_goes_non_finite_fails_with_exit_1_and_says_where() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("blow");
-    // The default stomach on a coarse grid, one absurd pacemaker on the circular layer.
-    let o = out.to_str().unwrap();
-    let base = ["run", "--scenario", "electromechanical", "--out", o];
-    let sets = [
-        "grid.around=16",
-        "grid.along=16",
-        "time.t_end_s=0.01",
-        "output.vtk=false",
-        "output.maps=false",
-        "output.figures=false",
-        "pacemaker=[{layer='circular', at_deg_cm=[0.0, 10.0], radius_cm=3.0, amplitude_uA_per_cm2=1e300, duration_ms=5.0}]",
-        // Outside the plausible range on purpose: this tests the watchdog.
-        "validation.plausible_ranges=false",
-    ];
-    expect_failed_run(
-        &with_sets(&base, &sets),
-        &out,
-        &["non-finite phi", "circular layer", "(i = ", "in region '"],
-    );
+    // The default stomach on a coarse grid, one absurd pacemaker on the circular layer; on
+    // one grid and with the electrical layers on a grid of their own, whose node is named on
+    // the 16 × 16 mechanics grid with its region.
+    for r in ["1", "3"] {
+        let out = dir.path().join(format!("blow-{r}"));
+        let o = out.to_str().unwrap();
+        let base = ["run", "--scenario", "electromechanical", "--out", o];
+        let refinement = format!("grid.electro_refinement={r}");
+        let sets = [
+            "grid.around=16",
+            "grid.along=16",
+            &refinement,
+            "time.t_end_s=0.01",
+            "output.vtk=false",
+            "output.maps=false",
+            "output.figures=false",
+            "pacemaker=[{layer='circular', at_deg_cm=[0.0, 10.0], radius_cm=3.0, amplitude_uA_per_cm2=1e300, duration_ms=5.0}]",
+            // Outside the plausible range on purpose: this tests the watchdog.
+            "validation.plausible_ranges=false",
+        ];
+        expect_failed_run(
+            &with_sets(&base, &sets),
+            &out,
+            &[
+                "non-finite phi",
+                "circular layer",
+                "(i = ",
+                "in region 'body-",
+            ],
+        );
+        let reason = summary(&out)["reason"].as_str().unwrap().to_string();
+        let index = |key: &str| -> usize {
+            let rest = &reason[reason.find(key).unwrap() + key.len()..];
+            rest.chars()
+                .take_while(|c| c.is_ascii_digit())
+                .collect::<String>()
+                .parse()
+                .unwrap()
+        };
+        assert!(
+            index("i = ") < 16 && index("j = ") < 16,
+            "r = {r}: not a node of the mechanics grid: {reason}"
+        );
+    }
 }
 
 #[test]

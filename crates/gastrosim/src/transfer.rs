@@ -120,6 +120,15 @@ impl GridTransfer {
         self.fine.idx(i * self.r, j * self.r)
     }
 
+    /// The coarse node nearest to fine node `k` (for reports: a fine node named by the
+    /// mechanics node whose area it belongs to).
+    pub fn nearest_coarse(&self, k: usize) -> usize {
+        let (i, j) = self.fine.ij(k);
+        let round = |v: usize| (v + self.r / 2) / self.r;
+        self.coarse
+            .idx(round(i) % self.coarse.n1, round(j).min(self.coarse.n2 - 1))
+    }
+
     /// `fine = P coarse` (bilinear).
     pub fn prolong<T: Blend>(&self, coarse: &[T], fine: &mut [T]) {
         assert_eq!(coarse.len(), self.coarse.nodes());
@@ -244,6 +253,19 @@ mod tests {
                 let d = crate::vec3::norm(crate::vec3::sub(*x, xf[t.fine_of(k)]));
                 assert!(d < 1e-12, "r = {r}, node {k}: {d}");
             }
+        }
+    }
+
+    #[test]
+    fn a_fine_node_is_reported_by_the_nearest_coarse_node() {
+        let (t, _, _) = transfer(12, 7, 4);
+        let (c, f) = (t.coarse(), t.fine());
+        assert_eq!(t.nearest_coarse(f.idx(5, 9)), c.idx(1, 2));
+        assert_eq!(t.nearest_coarse(f.idx(6, 10)), c.idx(2, 3));
+        // Around the seam, and on the last ring.
+        assert_eq!(t.nearest_coarse(f.idx(47, 24)), c.idx(0, 6));
+        for k in 0..c.nodes() {
+            assert_eq!(t.nearest_coarse(t.fine_of(k)), k);
         }
     }
 

@@ -269,6 +269,36 @@ impl Electromechanics {
         self.egrid.as_ref().map_or(k, |g| g.transfer.fine_of(k))
     }
 
+    /// The mechanics node that reports electrical node `k` (the nearest one): errors and
+    /// their regions are named on the mechanics grid, as every other output.
+    #[inline]
+    fn mechanics_node(&self, k: usize) -> usize {
+        self.egrid
+            .as_ref()
+            .map_or(k, |g| g.transfer.nearest_coarse(k))
+    }
+
+    /// An electrical error with its node named on the mechanics grid.
+    fn on_mechanics_grid(&self, e: ElectroError) -> ElectroError {
+        match e {
+            ElectroError::NonFinite {
+                layer, t, node, dt, ..
+            } => {
+                let node = self.mechanics_node(node);
+                let (i, j) = self.stepper.membrane().grid.ij(node);
+                ElectroError::NonFinite {
+                    layer,
+                    t,
+                    node,
+                    i,
+                    j,
+                    dt,
+                }
+            }
+            other => other,
+        }
+    }
+
     /// Mechanics step (ms).
     pub fn dt_mech(&self) -> f64 {
         self.stepper.dt()
@@ -385,17 +415,19 @@ impl Electromechanics {
             let layer = &self.tissue.layers()[l];
             // T^a at the electrical nodes (restricted to the mechanics grid if it is not).
             let egrid = self.egrid.as_ref();
-            let grid = egrid.map_or(self.stepper.membrane().grid, |g| g.transfer.fine());
-            self.fine_ta.resize(grid.nodes(), 0.0);
+            let mgrid = self.stepper.membrane().grid;
+            let n = egrid.map_or(mgrid.nodes(), |g| g.transfer.fine().nodes());
+            self.fine_ta.resize(n, 0.0);
             for (k, t) in self.fine_ta.iter_mut().enumerate() {
                 let c = layer.state_at(v, k);
                 let ta = law.tension(c);
                 if !ta.is_finite() {
-                    let (i, j) = grid.ij(k);
+                    let node = egrid.map_or(k, |g| g.transfer.nearest_coarse(k));
+                    let (i, j) = mgrid.ij(node);
                     return Err(CouplingError::Active {
                         layer: layer.kind(),
                         t: self.tissue.time(),
-                        node: k,
+                        node,
                         i,
                         j,
                         ca: c,
@@ -446,7 +478,9 @@ impl Electromechanics {
             }
         }
         for _ in 0..self.n_ep {
-            self.tissue.step()?;
+            if let Err(e) = self.tissue.step() {
+                return Err(self.on_mechanics_grid(e).into());
+            }
         }
         self.compute_active()?;
         self.stepper.step_with_active(&self.ta)?;
@@ -513,7 +547,10 @@ impl Model for Electromechanics {
     fn check_finite(&self) -> Result<(), NonFinite> {
         find_non_finite_v3("position", self.stepper.positions(), self.time())?;
         find_non_finite_v3("velocity", self.stepper.velocities(), self.time())?;
-        check_layers(&self.tissue)
+        check_layers(&self.tissue).map_err(|e| NonFinite {
+            node: self.mechanics_node(e.node),
+            ..e
+        })
     }
     fn summary_scalars(&self) -> SummaryScalars {
         SummaryScalars::of_membrane(&self.stepper, &self.reference, None)

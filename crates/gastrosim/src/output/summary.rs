@@ -72,6 +72,10 @@ pub struct Summary {
 pub struct ElectroSummary {
     /// Cell model.
     pub model: String,
+    /// The electrical layers' grid `[around, along]`: the mechanics grid, or its refinement
+    /// by `grid.electro_refinement` (absent from summaries before 0.3).
+    #[serde(default)]
+    pub grid: [usize; 2],
     /// Reaction step (ms).
     pub dt_ms: f64,
     /// Propagation scheme (`crank-nicolson`, `backward-euler`, `euler` or `rkl1`).
@@ -383,6 +387,7 @@ pub fn electro_summary(
     }
     let layers = tissue.layers();
     ElectroSummary {
+        grid: [g.n1, g.n2],
         model: layers
             .first()
             .map(|l| l.model().name().to_string())

@@ -161,7 +161,7 @@ impl Live {
             }
             TimeMode::Electromechanical => {
                 let (_, surf, stepper) = super::setup(&resolved)?;
-                let _ = resolved.tissue(&surf, &surf.x)?;
+                let _ = resolved.reference_tissue(&surf)?;
                 // A loaded run takes its inflated state from the checkpoint.
                 let inflated =
                     match from {

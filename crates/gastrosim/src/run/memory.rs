@@ -26,6 +26,8 @@ pub const BASE_BYTES: f64 = 64e6;
 pub struct MemoryEstimate {
     /// Nodes of the grid.
     pub nodes: usize,
+    /// Nodes of the electrical layers' grid (the grid's, or its refinement's).
+    pub electrical_nodes: usize,
     /// Electrical layers.
     pub layers: usize,
     /// The models (bytes).
@@ -86,6 +88,7 @@ pub fn estimate_memory(scn: &Scenario) -> Result<MemoryEstimate, RunError> {
     }
     Ok(MemoryEstimate {
         nodes,
+        electrical_nodes: ne as usize,
         layers,
         models,
         outputs,
@@ -112,9 +115,16 @@ pub fn check_memory(scn: &Scenario, limit: f64) -> Result<MemoryEstimate, RunErr
         let gb = |b: f64| b / 1e9;
         return Err(RunError::Scenario(crate::scenario::invalid(
             "grid",
-            format!("{} nodes × {} layers", e.nodes, e.layers),
+            if e.electrical_nodes == e.nodes || e.layers == 0 {
+                format!("{} nodes × {} layers", e.nodes, e.layers)
+            } else {
+                format!(
+                    "{} nodes, {} electrical nodes × {} layers",
+                    e.nodes, e.electrical_nodes, e.layers
+                )
+            },
             format!(
-                "needs about {:.1} GB ({:.1} GB for the models, {:.1} GB for the outputs held during the run), more than the limit of {:.1} GB (--max-memory-gb); use a coarser grid (grid.around, grid.along, grid.spacing_cm), fewer samples (output.probe_every_ms, output.animation_every_s, output.figures) or a higher --max-memory-gb",
+                "needs about {:.1} GB ({:.1} GB for the models, {:.1} GB for the outputs held during the run), more than the limit of {:.1} GB (--max-memory-gb); use a coarser grid (grid.around, grid.along, grid.spacing_cm, grid.electro_refinement), fewer samples (output.probe_every_ms, output.animation_every_s, output.figures) or a higher --max-memory-gb",
                 gb(e.total()),
                 gb(e.models),
                 gb(e.outputs),

@@ -174,7 +174,7 @@ pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
     };
     let electro = match resolved.electro {
         Some(_) => {
-            let tissue = resolved.tissue(&surf, &surf.x)?;
+            let tissue = resolved.reference_tissue(&surf)?;
             let layers = tissue.layers().iter().map(|l| l.kind()).collect();
             Some((tissue.dt(), layers))
         }

@@ -712,7 +712,7 @@ pub(super) fn run_electromechanical(
     let start = Instant::now();
     let (resolved, surf, stepper) = super::setup(scn)?;
     // Bad electrical input is reported before any work.
-    let _ = resolved.tissue(&surf, &surf.x)?;
+    let _ = resolved.reference_tissue(&surf)?;
     let probes = resolved.probe_nodes(&surf)?;
     let c = Conclusion::new(&resolved, out, start, Phase::Coupled);
     let g = surf.grid;
@@ -762,6 +762,12 @@ pub(super) fn run_electromechanical(
         Err(RunError::Failed {
             message, source, ..
         }) => return Err(c.fail(g, message, source)),
+        // Checked before the inflation; should the inflated surface still be refused, the
+        // summary says so.
+        Err(RunError::Scenario(e)) => {
+            let message = e.to_string();
+            return Err(c.fail(g, message, Some(Box::new(e))));
+        }
         Err(other) => return Err(other),
     };
     let per_macro = match em.mech_steps_per_macro_step() {

@@ -185,10 +185,25 @@ impl Scenario {
         self.tissue_on(surf, None, x)
     }
 
+    /// Build the tissue a run of this scenario would build on its reference surface `surf`:
+    /// on the electrical grid of its own when the scenario has one (electromechanical runs),
+    /// else on `surf` (so that a check meets the errors the run would give).
+    pub fn reference_tissue(&self, surf: &ReferenceSurface) -> Result<Tissue<Cell>, ScenarioError> {
+        if self.time.mode != super::schema::TimeMode::Electromechanical {
+            return self.tissue(surf, &surf.x);
+        }
+        match self.electro_grid(surf)? {
+            None => self.tissue(surf, &surf.x),
+            Some(g) => self.tissue_on(surf, Some(&g), &g.surface.x),
+        }
+    }
+
     /// Build the tissue on the electrical grid: `surf` itself when `electro` is `None`,
     /// otherwise `electro`'s refined grid, with `x` the positions (cm) on that grid.
-    /// Pacemakers and probes are located on the mechanics surface `surf`; a pacemaker takes
-    /// the electrical nodes within its radius of its centre.
+    /// Pacemakers are located on the mechanics surface `surf` and take the electrical nodes
+    /// within their radius of their centre; a pacemaker with no node within its radius
+    /// stimulates the one electrical node at its centre (whose area is 1/r² of a mechanics
+    /// node's).
     pub fn tissue_on(
         &self,
         surf: &ReferenceSurface,
