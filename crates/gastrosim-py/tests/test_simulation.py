@@ -156,20 +156,22 @@ def interrupt_after(seconds):
 
 
 def test_ctrl_c_stops_a_run_cleanly_and_a_simulation_goes_on(tmp_path):
-    s = scenario("waves", ["grid.around=32", "grid.along=32", "time.t_end_s=5.0"])
+    # Long enough that the interrupt always lands inside the run (5 s of this run took under
+    # 1 s of wall time on a CI machine, and finished before the signal).
+    s = scenario("waves", ["grid.around=32", "grid.along=32", "time.t_end_s=100.0"])
     t = interrupt_after(1.0)
     with pytest.raises(KeyboardInterrupt):
         gastrosim.run(s, tmp_path / "run")
     t.join()
     got = summary(tmp_path / "run")
-    assert got["status"] == "interrupted" and got["t_end_s"] < 5.0
+    assert got["status"] == "interrupted" and got["t_end_s"] < 100.0
     assert (tmp_path / "run" / "checkpoint.gsck").is_file()
     sim = gastrosim.Simulation(s)
     t = interrupt_after(1.0)
     with pytest.raises(KeyboardInterrupt):
         sim.run()
     t.join()
-    assert sim.status == "running" and 0 < sim.time < 5.0
+    assert sim.status == "running" and 0 < sim.time < 100.0
     steps = sim.steps
     sim.step(2)
     assert sim.steps == steps + 2
