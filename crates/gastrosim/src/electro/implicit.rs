@@ -13,27 +13,92 @@
 //! symmetric positive definite and the solve is preconditioned conjugate gradients. For the
 //! bidomain `B = (c + N) L_0` is not symmetric in any inner product the grid offers (the
 //! frozen-coefficient multiplier and the variable-metric `L_0` do not commute), so the solve
-//! is BiCGSTAB preconditioned on the right. In both, the preconditioner is the
-//! [`RingSolver`] of the ring average of `M + θ h c K` (`c = 1` for the local layer, the
-//! bidomain's local coefficient otherwise): exact on a uniform surface of revolution with the
-//! local operator, and in the tests a few iterations on the stomach.
+//! is BiCGSTAB preconditioned on the right. In both, the preconditioner approximates the
+//! inverse of `M + θ h c K` (`c = 1` for the local layer, the bidomain's local coefficient
+//! otherwise), by one of two [`Preconditioner`]s: a geometric [`Multigrid`] V-cycle (the
+//! default: its iteration count does not grow with the grid) or the [`RingSolver`] of the
+//! ring average (exact on a uniform surface of revolution with the local operator, but its
+//! iteration count grows with the grid on the deformed stomach).
 //!
 //! Solving for the increment makes the relative tolerance act on the change of the step, so a
 //! resting tissue costs no iteration and the stopping rule is independent of the resting
 //! potential. The solve stops at `‖r‖₂ ≤ tol ‖b‖₂` of the `M`-scaled system; a solve that does
 //! not converge within the iteration limit is an error, never a silent result.
 
+use super::multigrid::Multigrid;
 use super::ring_solver::RingSolver;
 use super::tissue::Propagation;
 use crate::grid::Grid;
 use crate::krylov::{self, KrylovError, Solved, Tolerance, Workspace};
+
+/// The preconditioner of the implicit solves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preconditioner {
+    /// One geometric multigrid V(1,1) cycle with alternating zebra line Gauss–Seidel
+    /// ([`super::multigrid`]).
+    #[default]
+    Multigrid,
+    /// The exact solve of the ring-averaged operator by FFT around and Thomas along
+    /// ([`super::ring_solver`]).
+    Ring,
+}
+
+impl Preconditioner {
+    /// The scenario's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Multigrid => "multigrid",
+            Self::Ring => "ring",
+        }
+    }
+}
+
+/// A preconditioner's factorised state.
+#[derive(Debug)]
+enum Factored {
+    Multigrid(Multigrid),
+    Ring(RingSolver),
+}
+
+impl Factored {
+    fn new(kind: Preconditioner, grid: Grid) -> Self {
+        match kind {
+            Preconditioner::Multigrid => Self::Multigrid(Multigrid::new(grid)),
+            Preconditioner::Ring => Self::Ring(RingSolver::new(grid)),
+        }
+    }
+
+    fn factor(&mut self, row: impl Fn(usize) -> [f64; 9] + Sync) {
+        match self {
+            Self::Multigrid(m) => m.factor(row),
+            Self::Ring(r) => r.factor(row),
+        }
+    }
+
+    fn solve(&mut self, r: &[f64], z: &mut [f64]) {
+        match self {
+            Self::Multigrid(m) => m.solve(r, z),
+            Self::Ring(s) => s.solve(r, z),
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        match self {
+            Self::Multigrid(m) => m.bytes(),
+            Self::Ring(r) => r.bytes(),
+        }
+    }
+}
 
 /// The θ-scheme's solver state of one layer.
 #[derive(Debug)]
 pub struct ThetaStep {
     theta: f64,
     tol: Tolerance,
-    ring: RingSolver,
+    kind: Preconditioner,
+    grid: Grid,
+    ring: Factored,
     ws: Workspace,
     /// Nodal areas of the operator the ring solver was factorised for.
     mass: Vec<f64>,
@@ -48,13 +113,17 @@ pub struct ThetaStep {
 }
 
 impl ThetaStep {
-    /// Solver state for a layer on `grid` with weight `theta` ∈ [½, 1] and stopping rule `tol`.
+    /// Solver state for a layer on `grid` with weight `theta` ∈ [½, 1], stopping rule `tol`
+    /// and the default preconditioner.
     pub fn new(grid: Grid, theta: f64, tol: Tolerance) -> Self {
         let n = grid.nodes();
+        let kind = Preconditioner::default();
         Self {
             theta,
             tol,
-            ring: RingSolver::new(grid),
+            kind,
+            grid,
+            ring: Factored::new(kind, grid),
             ws: Workspace::new(n),
             mass: vec![0.0; n],
             rhs: vec![0.0; n],
@@ -70,6 +139,20 @@ impl ThetaStep {
     /// solve.
     pub fn invalidate(&mut self) {
         self.factored = None;
+    }
+
+    /// Use the preconditioner `kind` (re-factorised before the next solve).
+    pub fn set_preconditioner(&mut self, kind: Preconditioner) {
+        if kind != self.kind {
+            self.kind = kind;
+            self.ring = Factored::new(kind, self.grid);
+            self.factored = None;
+        }
+    }
+
+    /// The preconditioner.
+    pub fn preconditioner(&self) -> Preconditioner {
+        self.kind
     }
 
     /// θ.

@@ -7,6 +7,7 @@ pub mod hh1952;
 pub mod implicit;
 pub mod lut;
 pub mod model;
+pub mod multigrid;
 pub mod nagumo;
 pub mod nonlocal;
 pub mod ring_solver;
@@ -15,6 +16,7 @@ pub mod smooth_muscle;
 pub mod tissue;
 
 pub use cell::{CellError, CellModel};
+pub use implicit::Preconditioner;
 pub use model::Cell;
 pub use tissue::{
     ElectroError, Layer, LayerKind, Pacemaker, Propagation, PropagationScheme, Splitting, Tissue,

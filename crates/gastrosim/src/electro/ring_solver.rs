@@ -307,27 +307,7 @@ impl RingSolver {
 mod tests {
     use super::*;
 
-    /// A 9-point matrix `apply` from rows.
-    fn apply(grid: Grid, rows: &[[f64; 9]], x: &[f64], y: &mut [f64]) {
-        let n1 = grid.n1;
-        for j in 0..grid.n2 {
-            for i in 0..n1 {
-                let mut s = 0.0;
-                for dj in -1i64..=1 {
-                    let jj = j as i64 + dj;
-                    if jj < 0 || jj >= grid.n2 as i64 {
-                        continue;
-                    }
-                    for di in -1i64..=1 {
-                        let ii = (i as i64 + di).rem_euclid(n1 as i64) as usize;
-                        let slot = ((di + 1) + 3 * (dj + 1)) as usize;
-                        s += rows[i + n1 * j][slot] * x[ii + n1 * jj as usize];
-                    }
-                }
-                y[i + n1 * j] = s;
-            }
-        }
-    }
+    use crate::electro::multigrid::test_ops::{add_edge, apply};
 
     /// Rows of `I + K` for a symmetric 9-point `K` with coefficients varying along `j` only
     /// (circulant around) and cross terms.
@@ -340,25 +320,7 @@ mod tests {
         let c = |j: usize| 0.2 + 0.1 * (j as f64 * 0.3).sin();
         let e = |j: usize| 0.05 + 0.02 * (j as f64).cos();
         let mut rows = vec![[0.0; 9]; n1 * n2];
-        let mut add = |p: (usize, usize), q: (usize, usize), w: f64| {
-            let kp = p.0 + n1 * p.1;
-            let kq = q.0 + n1 * q.1;
-            let slot = |from: (usize, usize), to: (usize, usize)| {
-                let mut di = to.0 as i64 - from.0 as i64;
-                if di > 1 {
-                    di -= n1 as i64;
-                }
-                if di < -1 {
-                    di += n1 as i64;
-                }
-                let dj = to.1 as i64 - from.1 as i64;
-                ((di + 1) + 3 * (dj + 1)) as usize
-            };
-            rows[kp][4] += w;
-            rows[kq][4] += w;
-            rows[kp][slot(p, q)] -= w;
-            rows[kq][slot(q, p)] -= w;
-        };
+        let mut add = |p, q, w| add_edge(&mut rows, n1, p, q, w);
         for j in 0..n2 {
             for i in 0..n1 {
                 let i1 = (i + 1) % n1;

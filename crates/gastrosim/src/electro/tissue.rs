@@ -601,6 +601,16 @@ impl<M: CellModel> Tissue<M> {
         self
     }
 
+    /// Precondition the implicit solves with `kind` (no effect on the explicit schemes).
+    pub fn with_preconditioner(mut self, kind: super::implicit::Preconditioner) -> Self {
+        for l in &mut self.layers {
+            if let Some(s) = &mut l.implicit {
+                s.set_preconditioner(kind);
+            }
+        }
+        self
+    }
+
     /// Compose reaction and propagation by `splitting`.
     pub fn with_splitting(mut self, splitting: Splitting) -> Self {
         self.splitting = splitting;

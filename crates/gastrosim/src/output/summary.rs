@@ -88,6 +88,10 @@ pub struct ElectroSummary {
     /// Implicit schemes: the most Krylov iterations of one solve, per layer.
     #[serde(skip_serializing_if = "BTreeMap::is_empty", default)]
     pub max_solver_iterations: BTreeMap<String, usize>,
+    /// Implicit schemes: the preconditioner of the solves (absent for the explicit schemes
+    /// and from summaries before 0.4).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub preconditioner: Option<crate::electro::Preconditioner>,
     /// Explicit propagation limit per layer (ms).
     pub propagation_limit_ms: BTreeMap<String, f64>,
     /// Activation threshold (mV, or 1 for Nagumo).
@@ -399,6 +403,9 @@ pub fn electro_summary(
             .iter()
             .filter_map(|l| l.implicit().map(|s| (name(l), s.max_iterations())))
             .collect(),
+        preconditioner: layers
+            .iter()
+            .find_map(|l| l.implicit().map(|s| s.preconditioner())),
         substeps: layers
             .iter()
             .zip(tissue.applications())

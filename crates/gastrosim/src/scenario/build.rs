@@ -3,7 +3,7 @@
 //! to the internal system here (`docs/model.md`).
 
 use super::error::{invalid, param_error};
-use super::schema::{CellKind, EndKind, GeometryKind, GridSpec, Location, PressureKind};
+use super::schema::{CellKind, EndKind, GeometryKind, GridSpec, Location, PressureKind, TimeMode};
 use super::{Scenario, ScenarioError};
 use crate::electro::diffusion::{Conductivity, FibreDirection, SurfaceDiffusion};
 use crate::electro::hh1952::Hh1952;
@@ -12,7 +12,7 @@ use crate::electro::nonlocal::{NonlocalOperator, NonlocalParams};
 use crate::electro::single_cell::StimulusTrain;
 use crate::electro::smooth_muscle::SmoothMuscle;
 use crate::electro::{
-    Cell, CellError, CellModel, Layer, LayerKind, Pacemaker, Propagation, Tissue,
+    Cell, CellError, CellModel, Layer, LayerKind, Pacemaker, Preconditioner, Propagation, Tissue,
 };
 use crate::geometry::{self, Band, ReferenceSurface, Sides};
 use crate::grid::Grid;
@@ -49,6 +49,31 @@ impl Scenario {
             ));
         }
         Ok(Grid::new(n1, n2))
+    }
+
+    /// The implicit solves' preconditioner: `electro.preconditioner`, with `auto` resolved
+    /// (the ring solver on an undeformed surface of revolution, where it is exact for the
+    /// local operator and about 1/8 of a V-cycle's cost; multigrid otherwise).
+    pub fn preconditioner(&self) -> Preconditioner {
+        use super::schema::PreconditionerChoice as C;
+        match self
+            .electro
+            .as_ref()
+            .map(|e| e.preconditioner)
+            .unwrap_or_default()
+        {
+            C::Multigrid => Preconditioner::Multigrid,
+            C::Ring => Preconditioner::Ring,
+            C::Auto => {
+                if self.geometry.kind != GeometryKind::Stomach
+                    && self.time.mode != TimeMode::Electromechanical
+                {
+                    Preconditioner::Ring
+                } else {
+                    Preconditioner::Multigrid
+                }
+            }
+        }
     }
 
     /// The scenario with the grid written out as node counts.
@@ -320,6 +345,7 @@ impl Scenario {
                         max_iterations: e.implicit_max_iterations,
                     },
                 )
+                .with_preconditioner(self.preconditioner())
                 .with_splitting(e.splitting)
                 .with_lookup_tables(e.lookup_tables),
         )

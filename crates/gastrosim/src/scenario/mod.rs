@@ -63,6 +63,25 @@ mod tests {
     }
 
     #[test]
+    fn auto_preconditioner_is_the_ring_solver_only_on_an_undeformed_surface_of_revolution() {
+        use crate::electro::Preconditioner::{Multigrid, Ring};
+        let pre = |name: &str, set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            Scenario::builtin(name, &set).unwrap().preconditioner()
+        };
+        assert_eq!(pre("cable-hh1952", &[]), Ring);
+        assert_eq!(pre("waves", &[]), Multigrid);
+        assert_eq!(pre("electromechanical", &[]), Multigrid);
+        assert_eq!(
+            pre("cable-hh1952", &["electro.preconditioner=\"multigrid\""]),
+            Multigrid
+        );
+        assert_eq!(pre("waves", &["electro.preconditioner=\"ring\""]), Ring);
+        let e = Scenario::builtin("waves", &["electro.preconditioner=\"amg\"".into()]).unwrap_err();
+        assert!(e.to_string().contains("auto"), "{e}");
+    }
+
+    #[test]
     fn errors_name_the_key() {
         let e = Scenario::builtin("cylinder", &["material.c1=-5".into()]).unwrap_err();
         assert!(e.to_string().starts_with("material.c1 = -5"), "{e}");

@@ -66,6 +66,20 @@ impl LayerSpec {
     }
 }
 
+/// `electro.preconditioner`: the implicit solves' preconditioner, or `auto`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PreconditionerChoice {
+    /// `ring` on an undeformed surface of revolution (a cylinder, a sphere, a surface of
+    /// revolution, in a run without mechanics), `multigrid` otherwise.
+    #[default]
+    Auto,
+    /// One geometric multigrid V-cycle.
+    Multigrid,
+    /// The exact solve of the ring-averaged operator.
+    Ring,
+}
+
 /// `[electro]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -94,6 +108,11 @@ pub struct ElectroSpec {
     /// Implicit schemes: iteration limit of each linear solve (a solve that reaches it stops
     /// the run with an error).
     pub implicit_max_iterations: usize,
+    /// Implicit schemes: the preconditioner of the linear solves, `multigrid` (a geometric
+    /// V-cycle; iterations independent of the grid), `ring` (the exact solve of the
+    /// ring-averaged operator) or `auto` (`ring` on a surface of revolution that stays
+    /// undeformed, where it is exact for the local operator; `multigrid` otherwise).
+    pub preconditioner: PreconditionerChoice,
     /// Electromechanical runs: re-assemble the propagation operators on the deformed surface
     /// after every mechanics step (the paper's `g/λ` feedback).
     pub stretch_feedback: bool,
@@ -132,6 +151,7 @@ impl Default for ElectroSpec {
             lookup_tables: true,
             implicit_tolerance: 1e-6,
             implicit_max_iterations: 200,
+            preconditioner: PreconditionerChoice::Auto,
             stretch_feedback: true,
             feedback_interval_ms: 1.0,
             activation_threshold_mv: None,

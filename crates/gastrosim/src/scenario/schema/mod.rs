@@ -4,7 +4,9 @@
 
 mod electro;
 
-pub use electro::{CellKind, ElectroSpec, LayerSpec, Location, PacemakerSpec, ProbeSpec};
+pub use electro::{
+    CellKind, ElectroSpec, LayerSpec, Location, PacemakerSpec, PreconditionerChoice, ProbeSpec,
+};
 
 use crate::mechanics::{ActiveLaw, MaterialParams};
 use serde::{Deserialize, Serialize};

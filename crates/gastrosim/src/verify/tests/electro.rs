@@ -512,42 +512,69 @@ fn implicit_bidomain_step_converges_at_second_order() {
     assert!(orders.iter().all(|o| (1.7..2.3).contains(o)), "{errs:?}");
 }
 
-/// On the default stomach (64² reference surface, the §5.2 conductivities, one 0.4 ms step of
-/// a wave-like φ) the ring-averaged preconditioner keeps the solves short: conjugate gradients
-/// for the circular layer and BiCGSTAB for the longitudinal one converge to 1e-8 within 25
-/// iterations.
-#[test]
-fn implicit_solves_on_the_stomach_converge_in_few_iterations() {
-    let scn = crate::scenario::Scenario::builtin(
-        "waves",
-        &[
-            "grid.around=64".into(),
-            "grid.along=64".into(),
-            "electro.implicit_tolerance=1e-8".into(),
-        ],
-    )
-    .unwrap()
-    .resolved()
-    .unwrap();
+/// The `waves` stomach on an n × n grid with `pre` (and `extra` settings), and a front-like φ
+/// on it (the implicit-solver tests and measurements).
+fn stomach_tissue(
+    n: usize,
+    pre: crate::electro::Preconditioner,
+    extra: &[&str],
+) -> (crate::electro::Tissue<crate::electro::Cell>, Vec<f64>) {
+    let mut set = vec![
+        format!("grid.around={n}"),
+        format!("grid.along={n}"),
+        format!("electro.preconditioner={:?}", pre.name()),
+    ];
+    set.extend(extra.iter().map(|s| s.to_string()));
+    let scn = crate::scenario::Scenario::builtin("waves", &set)
+        .unwrap()
+        .resolved()
+        .unwrap();
     let surf = scn.reference_surface().unwrap();
-    let mut tissue = scn.tissue(&surf, &surf.x).unwrap();
-    let phi: Vec<f64> = surf
+    let tissue = scn.tissue(&surf, &surf.x).unwrap();
+    let phi = surf
         .x
         .iter()
         .map(|p| -60.0 + 50.0 / (1.0 + ((p[2] - 8.0) * 2.0).exp()) + 3.0 * (p[0] * 1.3).sin())
         .collect();
-    for layer in tissue.layers_mut() {
-        layer.set_phi(&phi);
-        layer.propagate_implicit(0.4).unwrap();
-        let s = layer.implicit().unwrap();
-        println!("{} layer: {} iterations", layer.kind(), s.max_iterations());
-        assert!(
-            s.max_iterations() <= 25,
-            "{} iterations",
-            s.max_iterations()
-        );
-        assert!(layer.phi().iter().all(|v| v.is_finite()));
+    (tissue, phi)
+}
+
+/// On the stomach (reference surface, the §5.2 conductivities, one 0.4 ms step of a
+/// wave-like φ) the multigrid preconditioner keeps the solves short on every grid: conjugate
+/// gradients for the circular layer and BiCGSTAB for the longitudinal one converge to 1e-8 in
+/// at most 8 iterations on 64², 128² and 256², and the count does not grow with the grid.
+/// The ring-averaged preconditioner is measured beside it (printed, and asserted to converge).
+#[test]
+fn implicit_solves_on_the_stomach_converge_in_few_iterations() {
+    use crate::electro::Preconditioner;
+    let mut counts = vec![];
+    for n in [64usize, 128, 256] {
+        for pre in [Preconditioner::Multigrid, Preconditioner::Ring] {
+            let (mut tissue, phi) = stomach_tissue(n, pre, &["electro.implicit_tolerance=1e-8"]);
+            for layer in tissue.layers_mut() {
+                layer.set_phi(&phi);
+                layer.propagate_implicit(0.4).unwrap();
+                let s = layer.implicit().unwrap();
+                assert_eq!(s.preconditioner(), pre);
+                println!(
+                    "{n}²: {} layer, {}: {} iterations",
+                    layer.kind(),
+                    pre.name(),
+                    s.max_iterations()
+                );
+                if pre == Preconditioner::Multigrid {
+                    counts.push(s.max_iterations());
+                }
+                assert!(layer.phi().iter().all(|v| v.is_finite()));
+            }
+        }
     }
+    assert!(counts.iter().all(|&k| k <= 8), "{counts:?}");
+    // [64² c, 64² l, 128² c, 128² l, 256² c, 256² l]
+    assert!(
+        counts[4] <= counts[0] + 1 && counts[5] <= counts[1] + 1,
+        "{counts:?}"
+    );
 }
 
 /// The calibrated cell at the physiological setting (time scale 1, D = 0.1 cm²/s) on a cable,
@@ -637,4 +664,35 @@ fn diffusion_runner<'a>(
             t.layers()[0].phi().to_vec()
         };
     (limit, run)
+}
+
+/// Wall time of the implicit step per preconditioner on the stomach (a measurement, printed:
+/// `cargo test --release -p gastrosim --lib -- --ignored --nocapture implicit_step_wall_time`).
+#[test]
+#[ignore = "a measurement"]
+fn implicit_step_wall_time() {
+    use crate::electro::Preconditioner;
+    for n in [128usize, 256] {
+        for pre in [Preconditioner::Multigrid, Preconditioner::Ring] {
+            let (mut tissue, phi) = stomach_tissue(n, pre, &[]);
+            for layer in tissue.layers_mut() {
+                layer.set_phi(&phi);
+                layer.propagate_implicit(0.4).unwrap();
+                let t = std::time::Instant::now();
+                let reps = 20;
+                for _ in 0..reps {
+                    layer.set_phi(&phi);
+                    layer.propagate_implicit(0.4).unwrap();
+                }
+                let s = layer.implicit().unwrap();
+                println!(
+                    "{n}²: {} layer, {}: {:.2} ms per step, {:.1} applications per solve",
+                    layer.kind(),
+                    pre.name(),
+                    1e3 * t.elapsed().as_secs_f64() / reps as f64,
+                    s.mean_applications()
+                );
+            }
+        }
+    }
 }
