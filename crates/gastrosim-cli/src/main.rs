@@ -958,6 +958,17 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
                         f.n1, f.n2
                     );
                 }
+                let implicit = c
+                    .scenario
+                    .electro
+                    .as_ref()
+                    .is_some_and(|e| e.propagation_scheme.theta().is_some());
+                if implicit {
+                    line += &format!(
+                        ", implicit solves preconditioned by {}",
+                        c.scenario.preconditioner().name()
+                    );
+                }
             }
             line += &format!(", memory ≈ {:.2} GB", c.memory.total() / 1e9);
             println!("{line}");

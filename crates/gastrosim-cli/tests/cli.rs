@@ -199,7 +199,12 @@ fn scenarios_and_check() {
         assert!(s.contains("# ok: "), "{name}: {s}");
     }
     let o = run(&["check", "--scenario", "waves"]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("layers circular, longitudinal"));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("layers circular, longitudinal"), "{s}");
+    assert!(s.contains("preconditioned by multigrid"), "{s}");
+    let o = run(&["check", "--scenario", "cable-hh1952"]);
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("preconditioned by ring"), "{s}");
     expect_bad_input(
         &[
             "check",

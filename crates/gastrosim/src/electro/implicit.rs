@@ -240,6 +240,12 @@ impl ThetaStep {
             prop.apply(x, y);
             krylov::map1(y, |k, v| *v = m[k] * (x[k] - th * *v));
         };
+        // Conjugate gradients need the symmetric V(1,1) cycle; BiCGSTAB takes as many
+        // iterations with V(0,1) (measured on the stomach: 7 / 8 applications per solve at
+        // 128² / 256² with either), at half the smoothing.
+        if let Factored::Multigrid(mg) = ring {
+            mg.set_symmetric(symmetric);
+        }
         let pre = |r: &[f64], z: &mut [f64]| ring.solve(r, z);
         let s = if symmetric {
             krylov::pcg(apply, pre, rhs, delta, *tol, ws)?

@@ -20,8 +20,8 @@
 //! directions makes the cycle robust to the two anisotropies of the stomach: the 10:1
 //! conductivity of the longitudinal layer along its fibres and the short rings near the
 //! cardia and the pylorus. The post-smoother visits the same lines in the reverse order, so
-//! the V-cycle is a symmetric positive definite operator and serves conjugate gradients as
-//! well as BiCGSTAB.
+//! the V-cycle is a symmetric positive definite operator, as conjugate gradients need.
+//! BiCGSTAB may take the cheaper V(0,1) cycle ([`Multigrid::set_symmetric`]).
 //!
 //! **Cost and determinism.** One V(1,1) cycle costs about 12 operator applications' worth of
 //! flops at the finest level and 4/3 of that in all; the setup (Galerkin products, line
@@ -146,8 +146,8 @@ struct Level {
     col_f: Vec<[f64; 2]>,
     x: Vec<f64>,
     b: Vec<f64>,
-    res: Vec<f64>,
-    /// Scratch: new ring values (layout `[j][i]`) or column values (layout `[i][j]`).
+    /// Scratch: new ring values (layout `[j][i]`), column values (layout `[block][j][i]`)
+    /// or the residual.
     tmp: Vec<f64>,
     /// To the next coarser level (None on the coarsest).
     around: Option<Coarsen1d>,
@@ -167,7 +167,6 @@ impl Level {
             col_f: vec![[0.0; 2]; n],
             x: vec![0.0; n],
             b: vec![0.0; n],
-            res: vec![0.0; n],
             tmp: vec![0.0; n],
             around: None,
             along: None,
@@ -180,7 +179,7 @@ impl Level {
     }
 
     fn bytes(&self) -> usize {
-        8 * (9 + 3 + 2 + 4) * self.nodes() + 16 * self.n2
+        8 * (9 + 3 + 2 + 3) * self.nodes() + 16 * self.n2
     }
 
     /// Ring `j` of `y = A x` at this level.
@@ -419,11 +418,11 @@ impl Level {
         self.ring_sweep(0);
     }
 
-    /// `res = b − A x`.
+    /// The residual `b − A x`, into the scratch (which [`restrict`] reads).
     fn residual(&mut self) {
         let (n1, n2, par) = (self.n1, self.n2, self.parallel);
         let (rows, x, b) = (&self.rows, &self.x, &self.b);
-        for_lines(&mut self.res, n1, par, |j, r| {
+        for_lines(&mut self.tmp, n1, par, |j, r| {
             Self::apply(rows, n1, n2, x, j, r);
             for (v, bi) in r.iter_mut().zip(&b[n1 * j..n1 * (j + 1)]) {
                 *v = bi - *v;
@@ -440,6 +439,8 @@ pub struct Multigrid {
     coarse_scratch: faer::dyn_stack::MemBuffer,
     /// The coarsest factorisation succeeded (otherwise `coarse`'s diagonal holds √A_kk).
     coarse_ok: bool,
+    /// V(1,1) (true) or V(0,1).
+    symmetric: bool,
 }
 
 impl std::fmt::Debug for Multigrid {
@@ -489,6 +490,7 @@ impl Multigrid {
             coarse: faer::Mat::zeros(nc, nc),
             coarse_scratch: faer::dyn_stack::MemBuffer::new(scratch),
             coarse_ok: false,
+            symmetric: true,
         }
     }
 
@@ -583,7 +585,13 @@ impl Multigrid {
         }
     }
 
-    /// `z ≈ A⁻¹ r` by one V(1,1) cycle from zero.
+    /// Use the symmetric V(1,1) cycle (`true`, the default; conjugate gradients need it) or
+    /// the V(0,1) cycle without pre-smoothing (`false`: half the smoothing, for BiCGSTAB).
+    pub fn set_symmetric(&mut self, symmetric: bool) {
+        self.symmetric = symmetric;
+    }
+
+    /// `z ≈ A⁻¹ r` by one V(1,1) cycle from zero (V(0,1) when not [`Self::set_symmetric`]).
     pub fn solve(&mut self, r: &[f64], z: &mut [f64]) {
         let nl = self.levels.len();
         self.levels[0].b.copy_from_slice(r);
@@ -591,8 +599,12 @@ impl Multigrid {
             let (fine, coarse) = self.levels.split_at_mut(l + 1);
             let (f, c) = (&mut fine[l], &mut coarse[0]);
             f.x.iter_mut().for_each(|v| *v = 0.0);
-            f.pre_smooth();
-            f.residual();
+            if self.symmetric {
+                f.pre_smooth();
+                f.residual();
+            } else {
+                f.tmp.copy_from_slice(&f.b);
+            }
             restrict(f, c);
         }
         // Coarsest: L Lᵀ x = b.
@@ -701,14 +713,14 @@ fn galerkin(f: &Level, c: &mut Level) {
     debug_assert_eq!(a1.fine, f.n1);
 }
 
-/// `c.b = Pᵀ f.res`.
+/// `c.b = Pᵀ r`, `r` the fine level's residual in its scratch.
 fn restrict(f: &Level, c: &mut Level) {
     let (a1, a2) = (
         f.around.as_ref().expect("a coarser level"),
         f.along.as_ref().expect("a coarser level"),
     );
     let (n1, nc1) = (f.n1, c.n1);
-    let res = &f.res;
+    let res = &f.tmp;
     let ring = |jc: usize, out: &mut [f64]| {
         for (ic, o) in out.iter_mut().enumerate() {
             let mut s = 0.0;

@@ -15,9 +15,9 @@ use crate::units;
 pub const MECHANICS_BYTES_PER_NODE: f64 = 1000.0;
 /// Measured: the implicit viscosity's extra bytes per node (coupled runs).
 pub const VISCOUS_BYTES_PER_NODE: f64 = 500.0;
-/// Measured: bytes per node and electrical layer (state, operator, implicit solver, FFT
-/// buffers, output fields).
-pub const LAYER_BYTES_PER_NODE: f64 = 600.0;
+/// Measured: bytes per node and electrical layer (state, operator, implicit solver with its
+/// multigrid hierarchy, FFT buffers, output fields).
+pub const LAYER_BYTES_PER_NODE: f64 = 650.0;
 /// The process itself (code, font, thread stacks, allocator).
 pub const BASE_BYTES: f64 = 64e6;
 

@@ -235,6 +235,39 @@ fn conjugate_gradients_take_as_many_iterations_on_every_grid() {
 }
 
 #[test]
+fn bicgstab_with_the_one_sided_cycle_takes_as_many_iterations_on_every_grid() {
+    let mut counts = vec![];
+    for (n1, n2) in [(32, 33), (64, 65), (128, 129), (256, 255)] {
+        let grid = Grid::new(n1, n2);
+        let rows = model_rows(grid, 100.0, 10.0);
+        let mut mg = Multigrid::new(grid);
+        mg.factor(|k| rows[k]);
+        mg.set_symmetric(false);
+        let n = grid.nodes();
+        let b: Vec<f64> = (0..n).map(|k| (k as f64 * 0.013).cos()).collect();
+        let mut x = vec![0.0; n];
+        let mut ws = Workspace::new(n);
+        let tol = Tolerance {
+            relative: 1e-8,
+            max_iterations: 200,
+        };
+        let s = krylov::bicgstab(
+            |x: &[f64], y: &mut [f64]| apply(grid, &rows, x, y),
+            |r: &[f64], z: &mut [f64]| mg.solve(r, z),
+            &b,
+            &mut x,
+            tol,
+            &mut ws,
+        )
+        .expect("converges");
+        counts.push(s.iterations);
+    }
+    eprintln!("BiCGSTAB with V(0,1): {counts:?}");
+    assert!(counts.iter().all(|&k| k <= 8), "{counts:?}");
+    assert!(counts[3] <= counts[0] + 2, "{counts:?}");
+}
+
+#[test]
 fn parallel_equals_serial_bitwise() {
     let grid = Grid::new(128, 127);
     let rows = model_rows(grid, 10.0, 10.0);
@@ -298,40 +331,4 @@ fn v_cycle_wall_time() {
             1e3 * ta
         );
     }
-}
-
-#[test]
-#[ignore = "a measurement"]
-fn sweep_wall_time() {
-    let (n1, n2) = (128, 127);
-    let grid = Grid::new(n1, n2);
-    let rows = model_rows(grid, 100.0, 10.0);
-    let mut mg = Multigrid::new(grid);
-    mg.factor(|k| rows[k]);
-    let l = &mut mg.levels[0];
-    l.b.iter_mut()
-        .enumerate()
-        .for_each(|(k, v)| *v = (k as f64).sin());
-    let reps = 200;
-    let n = (n1 * n2) as f64;
-    let mut time = |name: &str, f: &mut dyn FnMut(&mut Level)| {
-        let t = std::time::Instant::now();
-        for _ in 0..reps {
-            f(l);
-        }
-        println!(
-            "{name}: {:.1} ns/node",
-            1e9 * t.elapsed().as_secs_f64() / reps as f64 / n
-        );
-    };
-    time("ring sweep, both colours", &mut |l| {
-        l.ring_sweep(0);
-        l.ring_sweep(1)
-    });
-    time("column sweep, both colours", &mut |l| {
-        l.column_sweep(0);
-        l.column_sweep(1)
-    });
-    time("residual", &mut |l| l.residual());
-    time("factor lines", &mut |l| l.factor_lines());
 }
