@@ -192,12 +192,14 @@ fn one_level_is_an_exact_solve_and_the_cycle_is_symmetric() {
     }
 }
 
-/// CG iterations to 1e-8 with the V-cycle on the model operator.
-fn iterations(n1: usize, n2: usize, tau: f64, aniso: f64) -> usize {
+/// Iterations to 1e-8 on the model operator: conjugate gradients with the V(1,1) cycle, or
+/// (`cg = false`) BiCGSTAB with the V(0,1) cycle.
+fn iterations(n1: usize, n2: usize, tau: f64, aniso: f64, cg: bool) -> usize {
     let grid = Grid::new(n1, n2);
     let rows = model_rows(grid, tau, aniso);
     let mut mg = Multigrid::new(grid);
     mg.factor(|k| rows[k]);
+    mg.set_symmetric(cg);
     let n = grid.nodes();
     let b: Vec<f64> = (0..n)
         .map(|k| ((k % n1) as f64 * 0.7).sin() + (k as f64 * 0.013).cos())
@@ -208,16 +210,14 @@ fn iterations(n1: usize, n2: usize, tau: f64, aniso: f64) -> usize {
         relative: 1e-8,
         max_iterations: 200,
     };
-    let s = krylov::pcg(
-        |x: &[f64], y: &mut [f64]| apply(grid, &rows, x, y),
-        |r: &[f64], z: &mut [f64]| mg.solve(r, z),
-        &b,
-        &mut x,
-        tol,
-        &mut ws,
-    )
-    .expect("converges");
-    s.iterations
+    let a = |x: &[f64], y: &mut [f64]| apply(grid, &rows, x, y);
+    let pre = |r: &[f64], z: &mut [f64]| mg.solve(r, z);
+    let s = if cg {
+        krylov::pcg(a, pre, &b, &mut x, tol, &mut ws)
+    } else {
+        krylov::bicgstab(a, pre, &b, &mut x, tol, &mut ws)
+    };
+    s.expect("converges").iterations
 }
 
 #[test]
@@ -226,7 +226,7 @@ fn conjugate_gradients_take_as_many_iterations_on_every_grid() {
     for aniso in [1.0, 10.0, 0.1] {
         let its: Vec<usize> = [(32, 33), (64, 65), (128, 129), (256, 255)]
             .iter()
-            .map(|&(n1, n2)| iterations(n1, n2, 100.0, aniso))
+            .map(|&(n1, n2)| iterations(n1, n2, 100.0, aniso, true))
             .collect();
         eprintln!("anisotropy {aniso}: {its:?}");
         assert!(its.iter().all(|&k| k <= 12), "anisotropy {aniso}: {its:?}");
@@ -236,32 +236,10 @@ fn conjugate_gradients_take_as_many_iterations_on_every_grid() {
 
 #[test]
 fn bicgstab_with_the_one_sided_cycle_takes_as_many_iterations_on_every_grid() {
-    let mut counts = vec![];
-    for (n1, n2) in [(32, 33), (64, 65), (128, 129), (256, 255)] {
-        let grid = Grid::new(n1, n2);
-        let rows = model_rows(grid, 100.0, 10.0);
-        let mut mg = Multigrid::new(grid);
-        mg.factor(|k| rows[k]);
-        mg.set_symmetric(false);
-        let n = grid.nodes();
-        let b: Vec<f64> = (0..n).map(|k| (k as f64 * 0.013).cos()).collect();
-        let mut x = vec![0.0; n];
-        let mut ws = Workspace::new(n);
-        let tol = Tolerance {
-            relative: 1e-8,
-            max_iterations: 200,
-        };
-        let s = krylov::bicgstab(
-            |x: &[f64], y: &mut [f64]| apply(grid, &rows, x, y),
-            |r: &[f64], z: &mut [f64]| mg.solve(r, z),
-            &b,
-            &mut x,
-            tol,
-            &mut ws,
-        )
-        .expect("converges");
-        counts.push(s.iterations);
-    }
+    let counts: Vec<usize> = [(32, 33), (64, 65), (128, 129), (256, 255)]
+        .iter()
+        .map(|&(n1, n2)| iterations(n1, n2, 100.0, 10.0, false))
+        .collect();
     eprintln!("BiCGSTAB with V(0,1): {counts:?}");
     assert!(counts.iter().all(|&k| k <= 8), "{counts:?}");
     assert!(counts[3] <= counts[0] + 2, "{counts:?}");
