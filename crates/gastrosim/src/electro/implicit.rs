@@ -98,9 +98,10 @@ pub struct ThetaStep {
     tol: Tolerance,
     kind: Preconditioner,
     grid: Grid,
-    ring: Factored,
+    /// The preconditioner's factorised state.
+    pre: Factored,
     ws: Workspace,
-    /// Nodal areas of the operator the ring solver was factorised for.
+    /// Nodal areas of the operator the preconditioner was factorised for.
     mass: Vec<f64>,
     rhs: Vec<f64>,
     delta: Vec<f64>,
@@ -123,7 +124,7 @@ impl ThetaStep {
             tol,
             kind,
             grid,
-            ring: Factored::new(kind, grid),
+            pre: Factored::new(kind, grid),
             ws: Workspace::new(n),
             mass: vec![0.0; n],
             rhs: vec![0.0; n],
@@ -145,7 +146,7 @@ impl ThetaStep {
     pub fn set_preconditioner(&mut self, kind: Preconditioner) {
         if kind != self.kind {
             self.kind = kind;
-            self.ring = Factored::new(kind, self.grid);
+            self.pre = Factored::new(kind, self.grid);
             self.factored = None;
         }
     }
@@ -193,7 +194,7 @@ impl ThetaStep {
 
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        self.ring.bytes() + self.ws.bytes() + 8 * 3 * self.mass.len()
+        self.pre.bytes() + self.ws.bytes() + 8 * 3 * self.mass.len()
     }
 
     /// Advance `phi` by one θ-step of `h = dt/C_m` (ms per µF/cm²) under `prop`.
@@ -213,7 +214,7 @@ impl ThetaStep {
         if self.factored != Some(th * c) {
             self.mass.copy_from_slice(op.areas());
             let (st, m) = (op.stencil(), &self.mass);
-            self.ring.factor(|k| {
+            self.pre.factor(|k| {
                 let mut r = st[k].map(|s| -th * c * m[k] * s);
                 r[4] += m[k];
                 r
@@ -221,7 +222,7 @@ impl ThetaStep {
             self.factored = Some(th * c);
         }
         let Self {
-            ring,
+            pre: factored,
             ws,
             rhs,
             delta,
@@ -243,10 +244,10 @@ impl ThetaStep {
         // Conjugate gradients need the symmetric V(1,1) cycle; BiCGSTAB takes as many
         // iterations with V(0,1) (measured on the stomach: 7 / 8 applications per solve at
         // 128² / 256² with either), at half the smoothing.
-        if let Factored::Multigrid(mg) = ring {
+        if let Factored::Multigrid(mg) = factored {
             mg.set_symmetric(symmetric);
         }
-        let pre = |r: &[f64], z: &mut [f64]| ring.solve(r, z);
+        let pre = |r: &[f64], z: &mut [f64]| factored.solve(r, z);
         let s = if symmetric {
             krylov::pcg(apply, pre, rhs, delta, *tol, ws)?
         } else {

@@ -53,7 +53,7 @@ impl Scenario {
 
     /// The implicit solves' preconditioner: `electro.preconditioner`, with `auto` resolved
     /// (the ring solver on an undeformed surface of revolution, where it is exact for the
-    /// local operator and about 1/8 of a V-cycle's cost; multigrid otherwise).
+    /// local operator and about 1/6 of a V-cycle's cost; multigrid otherwise).
     pub fn preconditioner(&self) -> Preconditioner {
         use super::schema::PreconditionerChoice as C;
         match self
