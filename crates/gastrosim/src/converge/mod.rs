@@ -11,7 +11,11 @@
 //! `time.coupled_safety` for a coupled run and `time.safety` for a dynamic one). The
 //! electrical grid refines `grid.electro_refinement` only (an integer ratio; a coupled run's
 //! electrical layers on a finer grid of their own, the mechanics grid fixed), which separates
-//! the electrical share of the space error from the mechanics' share.
+//! the electrical share of the space error from the mechanics' share. The mechanics grid
+//! refines the mechanics grid at a fixed electrical grid: `grid.around × f`, `(grid.along −
+//! 1) × f + 1` (the rings nest) and `grid.electro_refinement ÷ f`, so that every level runs
+//! its electrical layers on the same grid; the coarsest level's refinement must be divisible
+//! by `ratio^(levels − 1)`.
 //!
 //! The outputs of a level come from its `summary.json`: the final volume; the activated
 //! area of each layer at the requested times; the activation time of each layer at each
@@ -40,6 +44,9 @@ pub enum Axis {
     Time,
     /// The electrical layers' grid at a fixed mechanics grid (`grid.electro_refinement`).
     ElectricalGrid,
+    /// The mechanics grid at a fixed electrical grid (`grid.around`, `grid.along` up and
+    /// `grid.electro_refinement` down by the ratio).
+    MechanicsGrid,
 }
 
 impl Axis {
@@ -48,17 +55,18 @@ impl Axis {
     /// coupled step).
     pub fn formal_order(self) -> f64 {
         match self {
-            Axis::Space | Axis::ElectricalGrid => 2.0,
+            Axis::Space | Axis::ElectricalGrid | Axis::MechanicsGrid => 2.0,
             Axis::Time => 1.0,
         }
     }
 
-    /// `space` or `time`.
+    /// `space`, `time`, `electrical-grid` or `mechanics-grid`.
     pub fn name(self) -> &'static str {
         match self {
             Axis::Space => "space",
             Axis::Time => "time",
             Axis::ElectricalGrid => "electrical-grid",
+            Axis::MechanicsGrid => "mechanics-grid",
         }
     }
 }
@@ -137,19 +145,32 @@ pub fn levels(scn: &Scenario, plan: &Plan) -> Result<Vec<Level>, ConvergeError> 
     let r = plan.ratio;
     let g = scn.resolved_grid()?;
     let r0 = scn.grid.electro_refinement.unwrap_or(1);
-    if plan.axis == Axis::ElectricalGrid {
+    if matches!(plan.axis, Axis::ElectricalGrid | Axis::MechanicsGrid) {
+        let name = plan.axis.name();
         if r.fract() != 0.0 {
             return Err(plan_error(
                 "--ratio",
                 r,
-                "must be a whole number (2, 3 or 4) for --in electrical-grid",
+                &format!("must be a whole number (2, 3 or 4) for --in {name}"),
             ));
         }
         if scn.time.mode != TimeMode::Electromechanical {
             return Err(plan_error(
                 "--in",
-                "electrical-grid",
-                "refines an electromechanical run's electrical grid; this scenario is not one (use --in space)",
+                name,
+                "refines a grid of an electromechanical run; this scenario is not one (use --in space)",
+            ));
+        }
+    }
+    if plan.axis == Axis::MechanicsGrid {
+        let f = (r as usize).pow(plan.levels as u32 - 1);
+        if !r0.is_multiple_of(f) {
+            return Err(plan_error(
+                "grid.electro_refinement",
+                r0,
+                &format!(
+                    "must be divisible by ratio^(levels - 1) = {f} for --in mechanics-grid (the finest level's mechanics grid is the electrical grid; e.g. --set grid.electro_refinement={f})"
+                ),
             ));
         }
     }
@@ -174,6 +195,18 @@ pub fn levels(scn: &Scenario, plan: &Plan) -> Result<Vec<Level>, ConvergeError> 
                 (
                     vec![format!("grid.electro_refinement={e}")],
                     1.0 / (e as f64 * ((g.n1 * g.n2) as f64).sqrt()),
+                )
+            }
+            Axis::MechanicsGrid => {
+                let k = f.round() as usize;
+                let (m1, m2) = (g.n1 * k, (g.n2 - 1) * k + 1);
+                (
+                    vec![
+                        format!("grid.around={m1}"),
+                        format!("grid.along={m2}"),
+                        format!("grid.electro_refinement={}", r0 / k),
+                    ],
+                    1.0 / ((m1 * m2) as f64).sqrt(),
                 )
             }
         };
@@ -650,5 +683,55 @@ mod tests {
         let waves = Scenario::builtin("waves", &[]).unwrap();
         let e = levels(&waves, &plan(Axis::ElectricalGrid, 2.0)).unwrap_err();
         assert!(e.to_string().contains("electromechanical"), "{e}");
+    }
+
+    #[test]
+    fn the_mechanics_grid_axis_keeps_the_electrical_grid() {
+        let scn = Scenario::builtin(
+            "electromechanical",
+            &[
+                "grid.around=16".into(),
+                "grid.along=17".into(),
+                "grid.electro_refinement=4".into(),
+            ],
+        )
+        .unwrap();
+        let lv = levels(&scn, &plan(Axis::MechanicsGrid, 2.0)).unwrap();
+        let o: Vec<_> = lv.iter().map(|l| l.overrides.join(" ")).collect();
+        assert_eq!(
+            o,
+            [
+                "grid.around=16 grid.along=17 grid.electro_refinement=4",
+                "grid.around=32 grid.along=33 grid.electro_refinement=2",
+                "grid.around=64 grid.along=65 grid.electro_refinement=1"
+            ]
+        );
+        // Every level resolves to the same electrical grid.
+        let grids: Vec<_> = lv
+            .iter()
+            .map(|l| {
+                let s = scn.with_overrides(&l.overrides).unwrap();
+                let g = s.resolved_grid().unwrap();
+                let e = s.grid.electro_refinement.unwrap_or(1);
+                (g.n1 * e, (g.n2 - 1) * e + 1)
+            })
+            .collect();
+        assert_eq!(grids, [(64, 65); 3]);
+        assert!(lv[0].h > lv[1].h && lv[1].h > lv[2].h);
+        // The coarsest level's refinement must leave a whole factor on the finest.
+        let scn2 =
+            Scenario::builtin("electromechanical", &["grid.electro_refinement=2".into()]).unwrap();
+        let e = levels(&scn2, &plan(Axis::MechanicsGrid, 2.0)).unwrap_err();
+        assert!(e.to_string().contains("grid.electro_refinement = 2"), "{e}");
+        let two = Plan {
+            levels: 2,
+            ..plan(Axis::MechanicsGrid, 2.0)
+        };
+        assert_eq!(
+            levels(&scn2, &two).unwrap()[1].overrides[2],
+            "grid.electro_refinement=1"
+        );
+        let e = levels(&scn, &plan(Axis::MechanicsGrid, 1.5)).unwrap_err();
+        assert!(e.to_string().contains("whole number"), "{e}");
     }
 }
