@@ -107,9 +107,10 @@ enum Cmd {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// Refine a scenario in space, in time or in its electrical grid (2–3 levels) and report, for its outputs, the
-    /// observed order and the grid convergence index (GCI): `converge.json`, `converge.csv`
-    /// and a table; each level's run in `<out>/<space|time|electrical-grid>-<k>`.
+    /// Refine a scenario in space, in time, in its electrical grid or in its mechanics grid
+    /// (2–3 levels) and report, for its outputs, the observed order and the grid convergence
+    /// index (GCI): `converge.json`, `converge.csv` and a table; each level's run in
+    /// `<out>/<space|time|electrical-grid|mechanics-grid>-<k>`.
     Converge {
         /// Scenario file (TOML), or a built-in name with --scenario (default: the default
         /// scenario).
@@ -122,7 +123,9 @@ enum Cmd {
         set: Vec<String>,
         /// What to refine: `space` (the grid), `time` (every step) or `electrical-grid`
         /// (`grid.electro_refinement` of a coupled run: its electrical layers' grid, the
-        /// mechanics grid fixed; an integer ratio).
+        /// mechanics grid fixed; an integer ratio) or `mechanics-grid` (the mechanics grid up
+        /// and `grid.electro_refinement` down by the ratio, the electrical grid fixed; the
+        /// coarsest level's refinement divisible by ratio^(levels − 1)).
         #[arg(long = "in", default_value = "space")]
         axis: String,
         /// Number of levels (2 or 3).
@@ -305,6 +308,12 @@ impl Observer for Bar {
         match &self.bar {
             Some(b) => b.println(msg),
             None => tracing::info!("{msg}"),
+        }
+    }
+    fn warn(&mut self, msg: &str) {
+        match &self.bar {
+            Some(b) => b.println(format!("warning: {msg}")),
+            None => tracing::warn!("{msg}"),
         }
     }
 }
@@ -544,9 +553,10 @@ fn converge_cmd(
         "space" => Axis::Space,
         "time" => Axis::Time,
         "electrical-grid" => Axis::ElectricalGrid,
+        "mechanics-grid" => Axis::MechanicsGrid,
         other => {
             return Err(bad(format!(
-                "--in {other}: must be space, time or electrical-grid"
+                "--in {other}: must be space, time, electrical-grid or mechanics-grid"
             )))
         }
     };
@@ -659,7 +669,7 @@ fn converge_cmd(
             "            {bounded} of them with an observed order more than 10 % from the formal order {} ({}): their GCI uses Fs = 3 and an order of at most {} (Roy 2005); an order far above it means the coarsest level is outside the asymptotic range",
             axis.formal_order(),
             match axis {
-                Axis::Space | Axis::ElectricalGrid => "space",
+                Axis::Space | Axis::ElectricalGrid | Axis::MechanicsGrid => "space",
                 Axis::Time => "time, the splitting",
             },
             axis.formal_order()
@@ -972,6 +982,22 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
             }
             line += &format!(", memory ≈ {:.2} GB", c.memory.total() / 1e9);
             println!("{line}");
+            if !c.resolution.is_empty() {
+                let coupled =
+                    c.scenario.time.mode == gastrosim::scenario::TimeMode::Electromechanical;
+                println!(
+                    "# resolution, on the reference surface{}:",
+                    if coupled {
+                        " (the run measures it again once inflated)"
+                    } else {
+                        ""
+                    }
+                );
+                for a in &c.resolution {
+                    let w = if a.is_warning() { "warning: " } else { "" };
+                    println!("#   {w}{}", a.line());
+                }
+            }
             Ok(())
         }),
         Cmd::Cell {

@@ -202,9 +202,23 @@ fn scenarios_and_check() {
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(s.contains("layers circular, longitudinal"), "{s}");
     assert!(s.contains("preconditioned by multigrid"), "{s}");
+    // The resolution advice: at 64² the longitudinal front does not cross its fibres.
+    assert!(
+        s.contains("# resolution, on the reference surface:")
+            && s.contains("#   warning: longitudinal layer, across its fibres")
+            && s.contains("no front travels at that spacing"),
+        "{s}"
+    );
     let o = run(&["check", "--scenario", "cable-hh1952"]);
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(s.contains("preconditioned by ring"), "{s}");
+    // The default scenario on its refined electrical grid: no resolution warning.
+    let o = run(&["check"]);
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        s.contains("(the run measures it again once inflated)") && !s.contains("warning"),
+        "{s}"
+    );
     expect_bad_input(
         &[
             "check",

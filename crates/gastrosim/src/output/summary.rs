@@ -107,6 +107,10 @@ pub struct ElectroSummary {
     /// not fire, or fired without a wave spreading from them.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// The resolution advice measured before the run (one entry per paced layer and
+    /// direction; [`crate::run::resolution`]); its warnings are also in `warnings`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub resolution: Vec<crate::run::resolution::Advice>,
 }
 
 /// One probe in the summary.
@@ -427,6 +431,7 @@ pub fn electro_summary(
         activated_area_by_time: activated_area_by_time(tissue, surf),
         probes: probe_summary,
         warnings: spread_warnings(tissue, surf),
+        resolution: Vec::new(),
     }
 }
 
@@ -476,7 +481,12 @@ mod spread_tests {
         let scn = Scenario::builtin("waves", &set).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let out = run(&scn, dir.path(), &mut Silent).unwrap();
-        out.summary.electro.unwrap().warnings
+        // The resolution advice's warnings come first (32² is too coarse for three of the four
+        // fronts; `run::resolution`, tested there): the rest are this test's.
+        let w = out.summary.electro.unwrap().warnings;
+        w.into_iter()
+            .filter(|w| !w.starts_with("before the run: "))
+            .collect()
     }
 
     #[test]

@@ -19,6 +19,7 @@ mod live;
 mod memory;
 mod messages;
 mod phases;
+pub mod resolution;
 mod session;
 
 pub use crate::simulation::{Observer, Progress, Silent, Status};
@@ -156,6 +157,9 @@ pub struct Checked {
     pub electro: Option<(f64, Vec<crate::electro::LayerKind>)>,
     /// The memory the run will need.
     pub memory: MemoryEstimate,
+    /// The resolution advice on the reference surface ([`resolution`]; empty without paced
+    /// electrical layers).
+    pub resolution: Vec<resolution::Advice>,
 }
 
 /// Build everything a run of `scn` builds before its first step (surface, membrane and its
@@ -188,6 +192,7 @@ pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
         )));
     }
     let volume = surf.volume();
+    let resolution = resolution::advise_reference(&resolved, &surf)?;
     Ok(Checked {
         scenario: resolved,
         surface: surf,
@@ -195,6 +200,7 @@ pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
         mechanics,
         electro,
         memory,
+        resolution,
     })
 }
 

@@ -250,6 +250,59 @@ fn layer_notes(tissue: &Tissue<Cell>, obs: &mut dyn Observer) {
     }
 }
 
+/// The resolution advice for the electrical layers at the positions `x` (cm) on `grid`
+/// ([`super::resolution`]): each line logged, the warnings as warnings.
+fn resolution_advice(
+    scn: &Scenario,
+    grid: crate::grid::Grid,
+    x: &[crate::vec3::V3],
+    obs: &mut dyn Observer,
+) -> Result<Vec<super::resolution::Advice>, RunError> {
+    let advice = super::resolution::advise(scn, grid, x)?;
+    for a in &advice {
+        if a.is_warning() {
+            obs.warn(&format!("resolution: {}", a.line()));
+        } else {
+            obs.note(&format!("resolution: {}", a.line()));
+        }
+    }
+    Ok(advice)
+}
+
+/// `e` with the resolution advice measured before the run: its warnings first.
+fn with_advice(
+    mut e: crate::output::summary::ElectroSummary,
+    advice: Vec<super::resolution::Advice>,
+) -> crate::output::summary::ElectroSummary {
+    let mut w: Vec<String> = advice
+        .iter()
+        .filter(|a| a.is_warning())
+        .map(|a| format!("before the run: {}", a.line()))
+        .collect();
+    w.append(&mut e.warnings);
+    e.warnings = w;
+    e.resolution = advice;
+    e
+}
+
+/// The electrical layers' grid and positions (cm) of a coupled run whose mechanics are at
+/// `x_mech` on `surf`: its electrical grid of its own (the positions prolonged) or `surf`'s.
+fn electrical_positions(
+    egrid: Option<&crate::transfer::ElectroGrid>,
+    surf: &ReferenceSurface,
+    x_mech: &[crate::vec3::V3],
+) -> (crate::grid::Grid, Vec<crate::vec3::V3>) {
+    match egrid {
+        None => (surf.grid, x_mech.to_vec()),
+        Some(g) => {
+            let (mut disp, mut x) = (Vec::new(), Vec::new());
+            g.transfer
+                .prolong_positions(x_mech, &surf.x, &g.surface.x, &mut disp, &mut x);
+            (g.surface.grid, x)
+        }
+    }
+}
+
 /// The electrical layers on the frozen reference surface.
 pub(super) fn run_frozen(
     scn: &Scenario,
@@ -284,6 +337,7 @@ pub(super) fn run_frozen(
         tissue.dt()
     ));
     layer_notes(&tissue, obs);
+    let advice = resolution_advice(&resolved, g, &surf.x, obs)?;
     let t_end_s = resolved.time.t_end_s;
     let (model, outcome) = {
         let model = FrozenElectro::new(tissue, surf.x.clone(), surf.volume());
@@ -291,7 +345,7 @@ pub(super) fn run_frozen(
         add_writers(&mut sim, &resolved, &surf, out, &probes);
         run_reporting(sim, obs, "electrical", Goal::Time(t_end_s), &session)?
     };
-    let electro = electro_summary(model.tissue(), &probes, &surf);
+    let electro = with_advice(electro_summary(model.tissue(), &probes, &surf), advice);
     c.conclude(surf, &model, outcome, Sections::of(Some(electro), None))
 }
 
@@ -532,14 +586,7 @@ pub(crate) fn couple(
     let tissue = match &egrid {
         None => scn.tissue(surf, inflated.stepper.positions())?,
         Some(g) => {
-            let (mut disp, mut x) = (Vec::new(), Vec::new());
-            g.transfer.prolong_positions(
-                inflated.stepper.positions(),
-                &surf.x,
-                &g.surface.x,
-                &mut disp,
-                &mut x,
-            );
+            let (_, x) = electrical_positions(Some(g), surf, inflated.stepper.positions());
             scn.tissue_on(surf, Some(g), &x)?
         }
     };
@@ -752,6 +799,12 @@ pub(super) fn run_electromechanical(
     let (inflation_steps, inflation_residual) = (inflated.steps, inflated.residual);
     let (inflated_volume, inflated_pressure) = (inflated.volume, inflated.pressure);
     let o = &resolved.output;
+    // The advice on the inflated surface, where the layers live.
+    let advice = {
+        let egrid = resolved.electro_grid(&surf)?;
+        let (eg, ex) = electrical_positions(egrid.as_ref(), &surf, inflated.stepper.positions());
+        resolution_advice(&resolved, eg, &ex, obs)?
+    };
     if !resumed {
         if let Err(e) = write_inflated(out, o, &surf, &inflated) {
             return Err(c.fail(g, e.to_string(), Some(Box::new(e))));
@@ -870,7 +923,7 @@ pub(super) fn run_electromechanical(
         energy_balance_residual,
         regions_over_run: envelope,
     };
-    let electro = coupled_electro_summary(&em, &probes, &surf);
+    let electro = with_advice(coupled_electro_summary(&em, &probes, &surf), advice);
     c.conclude(
         surf,
         &em,

@@ -331,11 +331,7 @@ impl Scenario {
                 train,
             });
         }
-        let rest = cell.resting_state()[0];
-        let threshold = e.activation_threshold_mv.unwrap_or(match e.model {
-            CellKind::Nagumo => 0.5,
-            _ => rest + e.activation_rise_mv,
-        });
+        let threshold = self.activation_threshold(&cell);
         Ok(
             Tissue::new(layers, pacemakers, e.dt_ms, e.propagation_safety, threshold)
                 .with_scheme_and_tolerance(
@@ -349,6 +345,17 @@ impl Scenario {
                 .with_splitting(e.splitting)
                 .with_lookup_tables(e.lookup_tables),
         )
+    }
+
+    /// The activation threshold of the layers (mV; 1 for Nagumo's 0–1 variable: 0.5):
+    /// `electro.activation_threshold_mV`, else `cell`'s resting potential +
+    /// `electro.activation_rise_mV`.
+    pub fn activation_threshold(&self, cell: &Cell) -> f64 {
+        let e = self.electro.clone().unwrap_or_default();
+        e.activation_threshold_mv.unwrap_or(match e.model {
+            CellKind::Nagumo => 0.5,
+            _ => cell.resting_state()[0] + e.activation_rise_mv,
+        })
     }
 
     /// Probe names and nodes.

@@ -39,6 +39,11 @@ pub trait Observer: Send {
     fn progress(&mut self, _p: &Progress) {}
     /// A one-line note (setup facts, frame written, …).
     fn note(&mut self, _msg: &str) {}
+    /// A one-line warning: something the user must know before trusting the run (by default
+    /// a note).
+    fn warn(&mut self, msg: &str) {
+        self.note(msg)
+    }
 }
 
 /// An observer that ignores everything.

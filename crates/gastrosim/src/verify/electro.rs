@@ -121,7 +121,8 @@ pub(crate) struct Cable {
     pub t_max_ms: f64,
 }
 
-/// Conduction velocity (cm/s) of the smooth-muscle cell on `cable`.
+/// Conduction velocity (cm/s) of the smooth-muscle cell on `cable`
+/// ([`crate::electro::cable::front`], activation at rest + 10 mV, tabulated rates).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn cable_cv(
     cable: &Cable,
@@ -133,42 +134,33 @@ pub(crate) fn cable_cv(
     scheme: crate::electro::PropagationScheme,
     splitting: crate::electro::Splitting,
 ) -> Result<f64, String> {
+    use crate::electro::cable::{front, CableNumerics, Front};
     use crate::electro::cell::CellModel;
     use crate::electro::smooth_muscle::SmoothMuscle;
-    let len = cable.length;
     let d = d_cm2_per_s * 1e-3; // cm²/ms; with C_m the conductivity (mS) is D·C_m
-    let (grid, x, op) = tube_operator(0.2, len, dz, d * p.c_m)?;
-    let n2 = grid.n2;
     let model = SmoothMuscle::new(p).map_err(|e| e.to_string())?;
     let rest = model.resting_state()[0];
-    let layer = Layer::new(LayerKind::Circular, grid, model, op);
-    let nodes: Vec<usize> = (0..grid.nodes())
-        .filter(|&k| x[k][2] < cable.source)
-        .collect();
-    let pm = crate::electro::Pacemaker {
-        layer: 0,
-        nodes,
-        train: stim,
+    let spec = crate::electro::cable::Cable {
+        length_cm: cable.length,
+        source_cm: cable.source,
+        z1_cm: cable.z1,
+        z2_cm: cable.z2,
+        t_max_ms: cable.t_max_ms,
     };
-    let mut tissue = Tissue::new(vec![layer], vec![pm], dt, 0.9, rest + 10.0)
-        .with_scheme(scheme)
-        .with_splitting(splitting)
-        .with_lookup_tables(true);
-    let ring = |z: f64| (z / len * (n2 - 1) as f64).round() as usize;
-    let (j1, j2) = (ring(cable.z1), ring(cable.z2));
-    let (z1, z2) = (x[grid.idx(0, j1)][2], x[grid.idx(0, j2)][2]);
-    while tissue.layers()[0].activation_times()[grid.idx(0, j2)].is_nan() {
-        if tissue.time() > cable.t_max_ms {
-            return Err(format!(
-                "no propagation to z = {} cm within {} ms (D = {d_cm2_per_s} cm²/s, dz = {dz} cm)",
-                cable.z2, cable.t_max_ms
-            ));
-        }
-        tissue.step().map_err(|e| e.to_string())?;
+    let num = CableNumerics {
+        dt_ms: dt,
+        scheme,
+        splitting,
+        lookup_tables: true,
+        threshold: rest + 10.0,
+    };
+    match front(&spec, model, d * p.c_m, dz, stim, &num).map_err(|e| e.to_string())? {
+        Front::Speed(v) => Ok(v),
+        Front::Failed { reached_cm, at_ms } => Err(format!(
+            "no propagation to z = {} cm (D = {d_cm2_per_s} cm²/s, dz = {dz} cm): the front reached {reached_cm:.2} cm and was given up at {at_ms:.0} ms",
+            cable.z2
+        )),
     }
-    let act = tissue.layers()[0].activation_times();
-    let (t1, t2) = (act[grid.idx(0, j1)], act[grid.idx(0, j2)]);
-    Ok((z2 - z1) / (t2 - t1) * 1e3)
 }
 
 /// The physiological setting of the calibrated cell (time scale 1, D = 0.1 cm²/s) on a 1.5 cm
