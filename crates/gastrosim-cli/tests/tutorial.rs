@@ -81,7 +81,7 @@ fn the_readme_tutorial_parses_into_gastrosim_commands() {
 #[ignore]
 fn the_readme_tutorial_runs_and_its_wave_spreads() {
     let dir = tempfile::tempdir().unwrap();
-    let mut last = String::new();
+    let mut outputs = Vec::new();
     for (args, redirect) in tutorial_commands() {
         let o = Command::new(env!("CARGO_BIN_EXE_gastrosim"))
             .args(&args)
@@ -97,37 +97,58 @@ fn the_readme_tutorial_runs_and_its_wave_spreads() {
         if let Some(f) = redirect {
             std::fs::write(dir.path().join(f), &stdout).unwrap();
         }
-        // No step of the tutorial is warned about: not the resolution, not a dead wave.
-        assert!(!stdout.contains("warning"), "gastrosim {args:?}:\n{stdout}");
-        last = stdout;
+        outputs.push(stdout);
     }
-    assert!(last.contains("status      complete"), "{last}");
+    // The checks warn about nothing; the run, as the README says, about exactly one thing:
+    // on the inflated stomach the longitudinal front across its fibres is more than 10 % slow.
+    assert!(
+        outputs[..2].iter().all(|o| !o.contains("warning")),
+        "{outputs:?}"
+    );
+    let run = &outputs[2];
+    let warnings: Vec<&str> = run.lines().filter(|l| l.starts_with("warning")).collect();
+    assert_eq!(warnings.len(), 1, "{run}");
+    assert!(
+        warnings[0].contains("before the run: longitudinal layer, across its fibres")
+            && warnings[0].contains("slower than as the spacing → 0"),
+        "{run}"
+    );
+    assert!(run.contains("status      complete"), "{run}");
     let summary: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(dir.path().join("my-run/summary.json")).unwrap(),
     )
     .unwrap();
     let e = &summary["electro"];
-    // The three probes of the tutorial, and the wave reaches them in both layers by 2 s.
+    let advice = e["resolution"].as_array().unwrap();
+    let slow = advice
+        .iter()
+        .find(|a| a["verdict"] == "underresolved")
+        .expect("one direction under-resolved");
+    let (edge, error) = (
+        slow["spacing_cm"].as_f64().unwrap(),
+        slow["speed_error"].as_f64().unwrap(),
+    );
+    // The README's numbers: 0.29 cm, 13 % slow.
+    assert!(
+        (edge - 0.29).abs() < 0.005 && (error + 0.13).abs() < 0.005,
+        "{slow}"
+    );
+    // The three probes of the tutorial: the circular wave reaches them all within 2 s, the
+    // longitudinal one the two on the greater curvature.
     let probes = e["probes"].as_object().unwrap();
     assert_eq!(
         probes.keys().collect::<Vec<_>>(),
         ["distal", "lesser", "proximal"]
     );
     for (name, p) in probes {
-        for layer in ["circular", "longitudinal"] {
-            let t = p["activation_s"][layer].as_f64();
-            assert!(t.is_some_and(|t| t < 2.0), "{name} {layer}: {t:?}");
+        let t = |layer: &str| p["activation_s"][layer].as_f64();
+        assert!(t("circular").is_some_and(|t| t < 2.0), "{name}: {p}");
+        if name != "lesser" {
+            assert!(t("longitudinal").is_some_and(|t| t < 2.0), "{name}: {p}");
         }
     }
     let inflated = summary["coupling"]["inflated_pressure_kPa"]
         .as_f64()
         .unwrap();
     assert!((inflated - 0.1).abs() < 1e-3, "{inflated}");
-    assert!(
-        e["resolution"]
-            .as_array()
-            .is_some_and(|a| a.len() == 4 && a.iter().all(|x| x["verdict"] == "resolved")),
-        "{}",
-        e["resolution"]
-    );
 }
