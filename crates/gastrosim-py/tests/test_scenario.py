@@ -74,6 +74,14 @@ def test_old_key_names_warn_and_are_read_under_the_new_names():
 def test_check_builds_what_a_run_builds():
     c = gastrosim.Scenario.builtin("waves").check()
     assert c["layers"] == ["circular", "longitudinal"] and c["memory_bytes"] > 0
+    assert c["preconditioner"] == "multigrid" and "electrical_grid" not in c
+    # The resolution advice, as the CLI's check prints it: at 64² the longitudinal front
+    # does not travel across its fibres.
+    verdicts = [(a["layer"], a["direction"], a["verdict"]) for a in c["resolution"]]
+    assert verdicts[3] == ("longitudinal", "across-fibres", "no-front"), verdicts
+    assert all(v == "resolved" for _, _, v in verdicts[:3]), verdicts
+    d = gastrosim.Scenario.builtin("electromechanical").check()
+    assert d["electrical_grid"] == (128, 127)
     s = gastrosim.Scenario.builtin("waves")
     s.set("pacemaker.0.at_deg_cm", [0.0, 999.0])
     with pytest.raises(gastrosim.ScenarioError, match="outside the surface"):

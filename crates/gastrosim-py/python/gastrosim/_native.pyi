@@ -37,7 +37,8 @@ class Scenario:
     def set(self, key: str, value: Any) -> "Scenario":
         """Set one value by its dotted key, as `--set key=value`, validate, return self."""
     def check(self) -> Dict[str, Any]:
-        """Build what a run builds before its first step; its facts (grid, limits, memory)."""
+        """Build what a run builds before its first step; its facts (grid, limits, memory,
+        the electrical grid, the preconditioner and the resolution advice)."""
     def validate(self) -> None:
         """Raise ScenarioError if a value is not allowed."""
     @property
