@@ -69,7 +69,11 @@ pub struct Advice {
     pub spacing_cm: f64,
     /// Its mean spacing there (cm).
     pub mean_spacing_cm: f64,
-    /// Front speed on the cable at `spacing_cm` (cm/s; none if no front).
+    /// Front speed on the cable at `spacing_cm` (cm/s; none if no front), over the cable's
+    /// measuring stretch: one to a few front widths D/CV past the source, where the speed of
+    /// a front with a long upstroke (HH-1952: 27.9 against 18.7 m/s in the tissue) is still
+    /// raised by the source. The error is what the advice rests on: the same stretch at h and
+    /// h/2.
     pub speed_cm_per_s: Option<f64>,
     /// At half the spacing.
     pub speed_half_spacing_cm_per_s: Option<f64>,
@@ -106,10 +110,10 @@ impl Advice {
             Verdict::Resolved | Verdict::Underresolved => {
                 let e = self.speed_error.unwrap_or(f64::NAN);
                 format!(
-                    "{what}: on a test cable at that spacing the front travels at {} cm/s, {:.1} % {} than as the spacing → 0 ({} cm/s){}",
-                    g3(self.speed_cm_per_s.unwrap_or(f64::NAN)),
+                    "{what}: on a test cable the front at that spacing is {:.1} % {} than as the spacing → 0 ({} against {} cm/s over the cable's measuring stretch){}",
                     100.0 * e.abs(),
                     if e < 0.0 { "slower" } else { "faster" },
+                    g3(self.speed_cm_per_s.unwrap_or(f64::NAN)),
                     g3(self.speed_extrapolated_cm_per_s.unwrap_or(f64::NAN)),
                     if self.verdict == Verdict::Underresolved {
                         format!(
