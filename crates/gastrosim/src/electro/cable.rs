@@ -1,7 +1,7 @@
 //! A plane front on a straight cable: the conduction velocity of a cell model at a given
 //! effective conductivity, axial spacing and step, or the finding that no front travels.
 //!
-//! The cable is a thin cylinder (radius 0.2 cm, 4 nodes around: a plane front is uniform
+//! The cable is a thin cylinder (radius 0.2 cm, 3 nodes around: a plane front is uniform
 //! around, so the ring's nodes carry the same values and the axial operator does not depend
 //! on their number) with the isotropic local operator of the layers
 //! ([`super::diffusion::SurfaceDiffusion`]). The train is applied to the rings within
@@ -86,7 +86,7 @@ pub fn front<M: CellModel + Clone>(
 ) -> Result<Front, ElectroError> {
     let len = cable.length_cm;
     let n2 = ((len / dz).round() as usize).max(2) + 1;
-    let grid = Grid::new(4, n2);
+    let grid = Grid::new(3, n2);
     let surf = Cylinder::new(0.2, len)
         .surface(grid)
         .expect("a cylinder of radius 0.2 cm and positive length is a valid surface");
