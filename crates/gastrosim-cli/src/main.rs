@@ -960,24 +960,16 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
             if let Some((dt, layers)) = &c.electro {
                 let names: Vec<&str> = layers.iter().map(|l| l.name()).collect();
                 line += &format!(", layers {} (reaction step {dt} ms)", names.join(", "));
-                let r = c.scenario.grid.electro_refinement.unwrap_or(1);
-                if r > 1 {
-                    let f = gastrosim::transfer::GridTransfer::refine(g, r);
+                if let Some(f) = c.electrical_grid {
                     line += &format!(
-                        " on an electrical grid of {} × {} (refined by {r})",
-                        f.n1, f.n2
+                        " on an electrical grid of {} × {} (refined by {})",
+                        f.n1,
+                        f.n2,
+                        c.scenario.grid.electro_refinement.unwrap_or(1)
                     );
                 }
-                let implicit = c
-                    .scenario
-                    .electro
-                    .as_ref()
-                    .is_some_and(|e| e.propagation_scheme.theta().is_some());
-                if implicit {
-                    line += &format!(
-                        ", implicit solves preconditioned by {}",
-                        c.scenario.preconditioner().name()
-                    );
+                if let Some(p) = c.preconditioner {
+                    line += &format!(", implicit solves preconditioned by {}", p.name());
                 }
             }
             line += &format!(", memory ≈ {:.2} GB", c.memory.total() / 1e9);

@@ -107,18 +107,11 @@ impl PyScenario {
             d.set_item("electro_dt_ms", dt)?;
             let names: Vec<&str> = layers.iter().map(|l| l.name()).collect();
             d.set_item("layers", names)?;
-            let r = c.scenario.grid.electro_refinement.unwrap_or(1);
-            if r > 1 && c.scenario.time.mode == gastrosim::scenario::TimeMode::Electromechanical {
-                let f = gastrosim::transfer::GridTransfer::refine(c.surface.grid, r);
+            if let Some(f) = c.electrical_grid {
                 d.set_item("electrical_grid", (f.n1, f.n2))?;
             }
-            let implicit = c
-                .scenario
-                .electro
-                .as_ref()
-                .is_some_and(|e| e.propagation_scheme.theta().is_some());
-            if implicit {
-                d.set_item("preconditioner", c.scenario.preconditioner().name())?;
+            if let Some(p) = c.preconditioner {
+                d.set_item("preconditioner", p.name())?;
             }
             let advice = serde_json::to_value(&c.resolution)
                 .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;

@@ -155,6 +155,11 @@ pub struct Checked {
     pub mechanics: Option<(f64, f64)>,
     /// The reaction step (ms) and the layers, when the scenario has an `[electro]` section.
     pub electro: Option<(f64, Vec<crate::electro::LayerKind>)>,
+    /// The electrical layers' grid of their own (a coupled run with
+    /// `grid.electro_refinement > 1`).
+    pub electrical_grid: Option<crate::grid::Grid>,
+    /// The implicit propagation's preconditioner, when the layers are integrated implicitly.
+    pub preconditioner: Option<crate::electro::Preconditioner>,
     /// The memory the run will need.
     pub memory: MemoryEstimate,
     /// The resolution advice on the reference surface ([`resolution`]; empty without paced
@@ -193,12 +198,23 @@ pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
     }
     let volume = surf.volume();
     let resolution = resolution::advise_reference(&resolved, &surf)?;
+    let r = resolved.grid.electro_refinement.unwrap_or(1);
+    let electrical_grid =
+        (electro.is_some() && r > 1 && resolved.time.mode == TimeMode::Electromechanical)
+            .then(|| crate::transfer::GridTransfer::refine(surf.grid, r));
+    let preconditioner = resolved
+        .electro
+        .as_ref()
+        .is_some_and(|e| e.propagation_scheme.theta().is_some())
+        .then(|| resolved.preconditioner());
     Ok(Checked {
         scenario: resolved,
         surface: surf,
         volume,
         mechanics,
         electro,
+        electrical_grid,
+        preconditioner,
         memory,
         resolution,
     })
