@@ -75,12 +75,20 @@ pub struct PySimulation {
 #[pymethods]
 impl PySimulation {
     #[new]
-    #[pyo3(signature = (scenario, progress = false))]
-    fn new(py: Python<'_>, scenario: &PyScenario, progress: bool) -> PyResult<Self> {
+    #[pyo3(signature = (scenario, out = None, progress = false))]
+    fn new(
+        py: Python<'_>,
+        scenario: &PyScenario,
+        out: Option<PathBuf>,
+        progress: bool,
+    ) -> PyResult<Self> {
         let scn = scenario.inner.clone();
         let live = interruptible(py, |interrupt| {
             let mut obs = observer(progress);
-            Live::new(&scn, obs.as_mut(), Some(interrupt))
+            match &out {
+                None => Live::new(&scn, obs.as_mut(), Some(interrupt)),
+                Some(dir) => Live::with_output(&scn, dir, obs.as_mut(), Some(interrupt)),
+            }
         })?
         .map_err(run_error)?;
         Ok(Self {
@@ -105,6 +113,37 @@ impl PySimulation {
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let live = &self.live;
         py.detach(|| lock(live).save(&path)).map_err(run_error)
+    }
+
+    /// The run's summary now, as `summary.json` holds it (a dict): status `"running"` until
+    /// the run ends, then the summary `gastrosim run` writes for the same scenario (the same
+    /// numbers, apart from wall times).
+    fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let live = &self.live;
+        let text = py.detach(|| lock(live).summary().to_json());
+        summary_dict(py, &text)
+    }
+
+    /// Write the run as it is now into the folder `out_dir`, in the files of `gastrosim run`:
+    /// `scenario.toml`, one VTK frame (`fields.pvd`, `fields/frame_0000.vts`), `probes.csv`
+    /// (the samples so far), the maps, `regions.csv` and `summary.json` (`"running"` if the
+    /// run has not ended); returns the summary. The time series a run writes as it goes
+    /// (every frame, `regions_time.csv`, the animation) are written into the folder given as
+    /// `Simulation(scenario, out=...)`, which is refused here.
+    fn write<'py>(&self, py: Python<'py>, out_dir: PathBuf) -> PyResult<Bound<'py, PyAny>> {
+        let live = &self.live;
+        let text = py
+            .detach(|| lock(live).write(&out_dir).map(|s| s.to_json()))
+            .map_err(run_error)?;
+        summary_dict(py, &text)
+    }
+
+    /// The folder the run writes its outputs into as it goes (`out=`), or None.
+    #[getter]
+    fn out(&self) -> Option<String> {
+        self.live()
+            .output_dir()
+            .map(|p| p.to_string_lossy().into_owned())
     }
 
     /// Advance by up to `n` steps; `True` once the run has ended (see `status`).
@@ -403,7 +442,12 @@ pub fn run<'py>(
         gastrosim::run::run_with(&scn, &out, obs.as_mut(), &opts)
     })?
     .map_err(run_error)?;
-    let json: serde_json::Value = serde_json::from_str(&outcome.summary.to_json())
-        .map_err(|e| crate::errors::RunError::new_err(e.to_string()))?;
+    summary_dict(py, &outcome.summary.to_json())
+}
+
+/// A summary's JSON text as a dict.
+fn summary_dict<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyAny>> {
+    let json: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| crate::errors::RunError::new_err(e.to_string()))?;
     from_json(py, &json)
 }

@@ -50,12 +50,28 @@ class Simulation:
     """A run of a scenario held in memory and stepped from Python (the steps of
     `gastrosim run`); fields and positions as numpy arrays of shape (along, around)."""
 
-    def __init__(self, scenario: Scenario, progress: bool = False) -> None: ...
+    def __init__(
+        self,
+        scenario: Scenario,
+        out: Optional[Union[str, PathLike]] = None,
+        progress: bool = False,
+    ) -> None:
+        """Build the run up to its first step (an electromechanical scenario is inflated).
+        With `out`, the run writes the outputs of `gastrosim run --out OUT` into that folder
+        as it goes and concludes them when it ends."""
     @staticmethod
     def load(path: Union[str, PathLike]) -> "Simulation":
         """Continue a run from a checkpoint that `save` wrote."""
     def save(self, path: Union[str, PathLike]) -> None:
         """Write a checkpoint of the run (scenario, loop state, inflated state)."""
+    def summary(self) -> Dict[str, Any]:
+        """The summary now, as summary.json holds it ('running' until the run ends)."""
+    def write(self, out_dir: Union[str, PathLike]) -> Dict[str, Any]:
+        """Write the run as it is now in the files of `gastrosim run` (one frame, probes.csv,
+        maps, regions.csv, summary.json) into `out_dir`; the summary."""
+    @property
+    def out(self) -> Optional[str]:
+        """The folder given as `out=` (absolute after `load`), or None."""
     def step(self, n: int = 1) -> bool:
         """Advance by up to n steps; True once the run has ended."""
     def run(self, until: Optional[float] = None) -> str:

@@ -40,6 +40,52 @@ impl Sections {
     }
 }
 
+/// The final fields of `model` (none unless `sound`: a failed run's are not results) and
+/// their per-region tables.
+pub(super) fn final_tables<M: Model>(
+    surf: &ReferenceSurface,
+    model: &M,
+    sound: bool,
+) -> (Vec<crate::model::Field>, FieldTables) {
+    let fields = if sound { model.fields() } else { Vec::new() };
+    let area = surf.nodal_areas();
+    let tables = FieldTables::new(&fields, &area, &surf.region, &surf.region_names);
+    (fields, tables)
+}
+
+/// The summary of a run of `scn` started at `start`, with `model` as it is now: its status
+/// and reason, the final tables, the node updates per second of `loop_wall_s` and the run's
+/// own sections. The one place a summary with results is made (`gastrosim run`, a live run).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn summarize<M: Model>(
+    scn: &Scenario,
+    start: Instant,
+    grid: crate::grid::Grid,
+    model: &M,
+    (status, reason): (Status, Option<String>),
+    tables: &FieldTables,
+    loop_wall_s: f64,
+    sections: Sections,
+) -> Summary {
+    let facts = RunFacts {
+        status,
+        reason,
+        scenario: scn.name.clone(),
+        grid: [grid.n1, grid.n2],
+        wall_s: start.elapsed().as_secs_f64(),
+        node_steps_per_s: model.work() / loop_wall_s.max(1e-9),
+    };
+    Summary::new(
+        facts,
+        model.time(),
+        model.steps(),
+        &model.summary_scalars(),
+        tables,
+        sections.electro,
+        sections.coupling,
+    )
+}
+
 impl<'a> Conclusion<'a> {
     pub(super) fn new(scn: &'a Scenario, out: &'a Path, start: Instant, phase: Phase) -> Self {
         Self {
@@ -106,17 +152,40 @@ impl<'a> Conclusion<'a> {
             surf: &surf,
             phase: self.phase,
         };
-        let mut failure = outcome.failure.map(|f| {
+        let failure = outcome.failure.map(|f| {
             let message = describe(&f, &words);
             (message, Some(Box::new(f) as super::ErrorSource))
         });
-        let fields = if failure.is_none() {
-            model.fields()
-        } else {
-            Vec::new()
-        };
-        let area = surf.nodal_areas();
-        let tables = FieldTables::new(&fields, &area, &surf.region, &surf.region_names);
+        let (summary, fields) = self.end(
+            &surf,
+            model,
+            (outcome.status, outcome.reason),
+            failure,
+            outcome.wall_s,
+            sections,
+        )?;
+        Ok(RunOutcome {
+            summary,
+            x: model.positions().to_vec(),
+            surface: surf,
+            fields,
+            out: self.out.to_path_buf(),
+        })
+    }
+
+    /// The end of a run with `model` as it is now, `status` and its reason, or `failure`:
+    /// the tables of a run that did not fail, then `summary.json`, always and last. The
+    /// summary and the final fields (none for a failed run), or the failure.
+    pub(super) fn end<M: Model>(
+        &self,
+        surf: &ReferenceSurface,
+        model: &M,
+        (status, reason): (Status, Option<String>),
+        mut failure: Option<(String, Option<super::ErrorSource>)>,
+        loop_wall_s: f64,
+        sections: Sections,
+    ) -> Result<(Summary, Vec<crate::model::Field>), RunError> {
+        let (fields, tables) = final_tables(surf, model, failure.is_none());
         let over_run = sections
             .coupling
             .as_ref()
@@ -126,30 +195,19 @@ impl<'a> Conclusion<'a> {
                 failure = Some((e.to_string(), Some(Box::new(e))));
             }
         }
-        let g = surf.grid;
-        let facts = RunFacts {
-            status: if failure.is_some() {
-                Status::Failed
-            } else {
-                outcome.status
-            },
-            reason: failure
-                .as_ref()
-                .map(|f| f.0.clone())
-                .or_else(|| outcome.reason.clone()),
-            scenario: self.scn.name.clone(),
-            grid: [g.n1, g.n2],
-            wall_s: self.start.elapsed().as_secs_f64(),
-            node_steps_per_s: model.work() / outcome.wall_s.max(1e-9),
+        let (status, reason) = match &failure {
+            Some(f) => (Status::Failed, Some(f.0.clone())),
+            None => (status, reason),
         };
-        let summary = Summary::new(
-            facts,
-            model.time(),
-            model.steps(),
-            &model.summary_scalars(),
+        let summary = summarize(
+            self.scn,
+            self.start,
+            surf.grid,
+            model,
+            (status, reason),
             &tables,
-            sections.electro,
-            sections.coupling,
+            loop_wall_s,
+            sections,
         );
         let written = crate::output::write_status(
             &self.out.join("summary.json"),
@@ -166,13 +224,7 @@ impl<'a> Conclusion<'a> {
                 summary_written: false,
                 source: Some(Box::new(e)),
             }),
-            (None, Ok(())) => Ok(RunOutcome {
-                summary,
-                x: model.positions().to_vec(),
-                surface: surf,
-                fields,
-                out: self.out.to_path_buf(),
-            }),
+            (None, Ok(())) => Ok((summary, fields)),
         }
     }
 

@@ -1,21 +1,32 @@
 //! A run held in memory and stepped by its caller (the Python package, a notebook): the model
-//! and the stop rules of [`super::run`] on the same time loop, without its outputs. The same
-//! scenario goes through the same states, step for step, as `gastrosim run`.
+//! and the stop rules of [`super::run`] on the same time loop. Without an output folder it
+//! writes nothing; with one ([`Live::with_output`]) its loop carries the writers of `gastrosim
+//! run` and it ends with the same files. The same scenario goes through the same states, step
+//! for step, as `gastrosim run`.
 
+use super::conclusion::{final_tables, summarize, Conclusion, Sections};
 use super::messages::{describe, Context, Phase};
 use super::phases::{
-    carry_inflated, couple, inflate_until, mechanics_loop, restore_inflated, timed_loop,
+    attach_writers, carry_inflated, couple, coupled_electro_summary, coupling_summary,
+    electrical_positions, inflate_until, mechanics_loop, resolution_advice, restore_inflated,
+    timed_loop, with_advice, write_inflated, InflationFacts,
 };
-use super::{NotInflated, RunError};
+use super::resolution::Advice;
+use super::{Claim, NotInflated, RunError};
 use crate::geometry::ReferenceSurface;
 use crate::model::{Electromechanics, Field, FrozenElectro, MechanicsModel, Model};
+use crate::output::summary::{electro_summary, Summary};
+use crate::output::tables::Envelope;
+use crate::output::write_atomic;
 use crate::scenario::{Scenario, TimeMode};
 use crate::simulation::{Interrupt, Observer, Schedule, Simulation, Status};
 use crate::state::{State, StateError};
 use crate::units;
 use crate::vec3::V3;
-use crate::writers::{ProbeRecorder, ProbeTable};
+use crate::writers::{EnvelopeRecorder, FrameWriter, ProbeRecorder, ProbeTable};
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 /// The loop of one kind of run (one per `Live`, never moved in a hot path: the sizes of
 /// the variants do not matter).
@@ -47,21 +58,49 @@ pub struct Ended {
     pub reason: Option<String>,
 }
 
+/// The output folder of a live run: held (locked, recording its manifest) until the run ends
+/// and its end-of-run files are written.
+#[derive(Debug)]
+struct Output {
+    dir: PathBuf,
+    claim: Option<Claim>,
+    /// Why the end-of-run files could not be written (the run is then failed).
+    failed: Option<String>,
+}
+
 /// A run of a scenario, stepped by its caller.
 pub struct Live {
     scenario: Scenario,
-    surface: ReferenceSurface,
+    surface: Arc<ReferenceSurface>,
     phase: Phase,
     inner: Loop,
+    /// The probes and their nodes.
+    probe_nodes: Vec<(String, usize)>,
     /// The probes' samples (at the start and every `output.probe_every_ms`, as `probes.csv`).
     probes: Arc<Mutex<ProbeTable>>,
+    /// A coupled run's per-region envelope over the run (`regions_over_run.csv`).
+    envelope: Option<Arc<Mutex<Envelope>>>,
+    /// A coupled run's inflation.
+    inflation: Option<InflationFacts>,
+    /// The resolution advice measured before the loop (electrical runs).
+    advice: Vec<Advice>,
     /// What a checkpoint carries besides the loop: a coupled run's inflated state.
     carry: State,
+    /// The output folder, if the run writes one.
+    output: Option<Output>,
+    start: Instant,
+    /// Wall time spent stepping.
+    stepping: Duration,
 }
 
 /// The entry that marks a checkpoint of a [`Live`] run (its loop differs from `gastrosim
-/// run`'s, which has writers on it).
+/// run`'s): 1 without an output folder, 2 with one (named by [`LIVE_OUT`]).
 const LIVE_MARK: &str = "live.checkpoint";
+/// The output folder of a checkpointed live run that writes one.
+const LIVE_OUT: &str = "live.out";
+/// The resolution advice measured before the run (JSON): a loaded run is the same run, and
+/// does not measure it again.
+const LIVE_ADVICE: &str = "live.advice";
 
 impl std::fmt::Debug for Live {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -75,50 +114,88 @@ impl std::fmt::Debug for Live {
 
 impl Live {
     /// Build the run of `scn` up to its first step: for an electromechanical scenario that
-    /// includes the inflation (reported to `obs`, ended early by `interrupt`).
+    /// includes the inflation (reported to `obs`, ended early by `interrupt`). It writes
+    /// nothing.
     pub fn new(
         scn: &Scenario,
         obs: &mut dyn Observer,
         interrupt: Option<&Interrupt>,
     ) -> Result<Self, RunError> {
-        Self::build(scn, obs, interrupt, None)
+        Self::build(scn, obs, interrupt, None, None)
+    }
+
+    /// [`Self::new`] with the outputs of `gastrosim run --out OUT`: the folder is claimed as a
+    /// run claims it (locked, the previous run's files removed), the loop carries the same
+    /// writers, and when the run ends its tables and `summary.json` are written. Until then
+    /// `summary.json` says `running`.
+    pub fn with_output(
+        scn: &Scenario,
+        out: &Path,
+        obs: &mut dyn Observer,
+        interrupt: Option<&Interrupt>,
+    ) -> Result<Self, RunError> {
+        let claim = Claim::fresh(out)?;
+        Self::build(scn, obs, interrupt, None, Some((out, claim)))
     }
 
     /// Continue a run from a checkpoint that [`Self::save`] wrote (with the scenario it
-    /// holds): the same states follow as if it had never stopped. A checkpoint of
-    /// `gastrosim run` is refused (use `gastrosim run --resume`).
+    /// holds): the same states follow as if it had never stopped. A run that wrote an output
+    /// folder goes on writing into it. A checkpoint of `gastrosim run` is refused (use
+    /// `gastrosim run --resume`).
     pub fn load(path: &std::path::Path, interrupt: Option<&Interrupt>) -> Result<Self, RunError> {
         let ck = crate::output::checkpoint::read(path)?;
         let shown = path.display().to_string();
-        if ck.state.u64s_exact(LIVE_MARK, 1).is_err() {
-            return Err(RunError::Scenario(crate::scenario::invalid(
-                "checkpoint",
-                &shown,
+        let bad =
+            |why: String| RunError::Scenario(crate::scenario::invalid("checkpoint", &shown, why));
+        let Ok(mark) = ck.state.u64s_exact(LIVE_MARK, 1) else {
+            return Err(bad(
                 "was written by `gastrosim run`, whose loop has the writers on it: continue it with `gastrosim run --resume DIR`".into(),
-            )));
-        }
+            ));
+        };
+        let out = match mark[0] {
+            1 => None,
+            2 => Some(PathBuf::from(
+                ck.state
+                    .text(LIVE_OUT)
+                    .map_err(|e| bad(format!("names no output folder: {e}")))?,
+            )),
+            m => return Err(bad(format!("is of an unknown kind of live run ({m})"))),
+        };
         let scn = Scenario::from_toml(&ck.scenario, Some(&shown), &[])?;
+        let output = match &out {
+            Some(dir) => Some((dir.as_path(), Claim::resumed(dir)?)),
+            None => None,
+        };
         let mut live = Self::build(
             &scn,
             &mut crate::simulation::Silent,
             interrupt,
             Some(&ck.state),
+            output,
         )?;
-        live.restore(&ck.state).map_err(|e| {
-            RunError::Scenario(crate::scenario::invalid(
-                "checkpoint",
-                &shown,
-                format!("does not fit the run its scenario describes: {e}"),
-            ))
-        })?;
+        live.restore(&ck.state)
+            .map_err(|e| bad(format!("does not fit the run its scenario describes: {e}")))?;
+        live.write_running()?;
         Ok(live)
     }
 
     /// Write a checkpoint of the run to `path` (atomically): the scenario, the loop's state
-    /// and, for a coupled run, the inflated state; [`Self::load`] continues it.
+    /// (its writers' too), for a coupled run the inflated state, and the output folder if
+    /// there is one; [`Self::load`] continues it.
     pub fn save(&self, path: &std::path::Path) -> Result<(), RunError> {
         let mut mark = State::new();
-        mark.put_u64(LIVE_MARK, &[1]);
+        match &self.output {
+            None => mark.put_u64(LIVE_MARK, &[1]),
+            Some(o) => {
+                mark.put_u64(LIVE_MARK, &[2]);
+                let dir = std::path::absolute(&o.dir).unwrap_or_else(|_| o.dir.clone());
+                mark.put_text(LIVE_OUT, &dir.to_string_lossy());
+            }
+        }
+        mark.put_text(
+            LIVE_ADVICE,
+            &serde_json::to_string(&self.advice).unwrap_or_default(),
+        );
         let bytes = crate::output::checkpoint::encode_parts(
             &self.scenario.to_toml(),
             &[&mark, &self.carry, &self.snapshot()],
@@ -132,9 +209,24 @@ impl Live {
         obs: &mut dyn Observer,
         interrupt: Option<&Interrupt>,
         from: Option<&State>,
+        out: Option<(&Path, Claim)>,
     ) -> Result<Self, RunError> {
+        let start = Instant::now();
         let resolved = scn.resolved()?;
         let mut carry = State::new();
+        let mut inflation = None;
+        let mut advice = Vec::new();
+        // The advice of a loaded run is the one its checkpoint carries.
+        let carried: Option<Vec<Advice>> = from
+            .and_then(|st| st.text(LIVE_ADVICE).ok())
+            .and_then(|t| serde_json::from_str(t).ok());
+        let measure = |scn: &Scenario, grid, x: &[V3], obs: &mut dyn Observer| match &carried {
+            Some(a) => Ok(a.clone()),
+            None => resolution_advice(scn, grid, x, obs),
+        };
+        if let Some((dir, _)) = &out {
+            write_atomic(&dir.join("scenario.toml"), resolved.to_toml().as_bytes())?;
+        }
         let (surface, phase, inner) = match resolved.time.mode {
             TimeMode::Relax | TimeMode::Dynamic => {
                 let (_, surf, stepper) = super::setup(&resolved)?;
@@ -152,6 +244,7 @@ impl Live {
                     )));
                 }
                 let tissue = resolved.tissue(&surf, &surf.x)?;
+                advice = measure(&resolved, surf.grid, &surf.x, obs)?;
                 let model = FrozenElectro::new(tissue, surf.x.clone(), surf.volume());
                 (
                     surf,
@@ -189,6 +282,16 @@ impl Live {
                         )?,
                     };
                 carry = carry_inflated(&inflated);
+                inflation = Some(inflated.facts());
+                advice = {
+                    let egrid = resolved.electro_grid(&surf)?;
+                    let (eg, ex) =
+                        electrical_positions(egrid.as_ref(), &surf, inflated.stepper.positions());
+                    measure(&resolved, eg, &ex, obs)?
+                };
+                if let (Some((dir, _)), None) = (&out, from) {
+                    write_inflated(dir, &resolved.output, &surf, &inflated)?;
+                }
                 let em = couple(&resolved, &surf, inflated)?;
                 (
                     surf,
@@ -197,6 +300,7 @@ impl Live {
                 )
             }
         };
+        let surface = Arc::new(surface);
         let probe_nodes = resolved.probe_nodes(&surface)?;
         let (recorder, probes) = ProbeRecorder::new(&probe_nodes);
         let mut inner = inner;
@@ -204,17 +308,73 @@ impl Live {
             let every = Schedule::every_ms(resolved.output.probe_every_ms);
             each!(&mut inner, s => { s.add_callback(every, recorder); });
         }
+        // A coupled run's envelope is recorded with or without outputs (the summary has it).
+        let peaks = (phase == Phase::Coupled).then(|| EnvelopeRecorder::new(surface.clone()));
+        let envelope = peaks.as_ref().map(|p| p.shared());
+        match &out {
+            Some((dir, _)) => {
+                each!(&mut inner, s => attach_writers(s, &resolved, &surface, dir, &probe_nodes, peaks))
+            }
+            None => {
+                if let (Some(p), Loop::Coupled(s)) = (peaks, &mut inner) {
+                    let every = Schedule::every_ms(resolved.output.peaks_every_ms);
+                    s.add_callback(every, p);
+                }
+            }
+        }
         if let Some(i) = interrupt {
             each!(&mut inner, s => { s.interrupt_on(i.clone()); });
         }
-        Ok(Self {
+        let output = out.map(|(dir, claim)| Output {
+            dir: dir.to_path_buf(),
+            claim: Some(claim),
+            failed: None,
+        });
+        let live = Self {
             scenario: resolved,
             surface,
             phase,
             inner,
+            probe_nodes,
             probes,
+            envelope,
+            inflation,
+            advice,
             carry,
-        })
+            output,
+            start,
+            stepping: Duration::ZERO,
+        };
+        if from.is_none() {
+            live.write_running()?;
+        }
+        Ok(live)
+    }
+
+    /// `summary.json` with status `running` at the time now, in a run's output folder.
+    fn write_running(&self) -> Result<(), RunError> {
+        if let Some(o) = &self.output {
+            let t = each!(&self.inner, s => s.model().time());
+            let s = Summary::running(self.facts_now(Status::Running, None), t, self.steps());
+            write_atomic(&o.dir.join("summary.json"), s.to_json().as_bytes())?;
+        }
+        Ok(())
+    }
+
+    fn facts_now(
+        &self,
+        status: Status,
+        reason: Option<String>,
+    ) -> crate::output::summary::RunFacts {
+        let g = self.surface.grid;
+        crate::output::summary::RunFacts {
+            status,
+            reason,
+            scenario: self.scenario.name.clone(),
+            grid: [g.n1, g.n2],
+            wall_s: self.start.elapsed().as_secs_f64(),
+            node_steps_per_s: 0.0,
+        }
     }
 
     /// The resolved scenario.
@@ -225,6 +385,11 @@ impl Live {
     /// The reference surface (grid, reference positions, regions).
     pub fn surface(&self) -> &ReferenceSurface {
         &self.surface
+    }
+
+    /// The output folder, if the run writes one.
+    pub fn output_dir(&self) -> Option<&Path> {
+        self.output.as_ref().map(|o| o.dir.as_path())
     }
 
     /// Simulated time (s).
@@ -247,9 +412,16 @@ impl Live {
         self.scenario.time.t_end_s
     }
 
-    /// Advance by up to `n` steps; `true` once the run has ended ([`Self::ended`]).
+    /// Advance by up to `n` steps; `true` once the run has ended ([`Self::ended`]). A run
+    /// with an output folder writes its end-of-run files when it ends.
     pub fn step(&mut self, n: u64) -> bool {
-        each!(&mut self.inner, s => s.step(n))
+        let t0 = Instant::now();
+        let ended = each!(&mut self.inner, s => s.step(n));
+        self.stepping += t0.elapsed();
+        if ended {
+            self.conclude_output();
+        }
+        ended
     }
 
     /// Step until the time reaches `t_s` (the first step that ends at or after it: the steps
@@ -258,7 +430,7 @@ impl Live {
     pub fn step_until(&mut self, t_s: f64, wall: std::time::Duration) -> bool {
         let start = std::time::Instant::now();
         let t = t_s * units::SECOND;
-        each!(&mut self.inner, s => {
+        let ended = each!(&mut self.inner, s => {
             loop {
                 if s.model().time() >= t - crate::simulation::schedule::slack(t) {
                     break false;
@@ -270,24 +442,199 @@ impl Live {
                     break false;
                 }
             }
-        })
+        });
+        self.stepping += start.elapsed();
+        if ended {
+            self.conclude_output();
+        }
+        ended
     }
 
-    /// How the run ended, once it has.
+    /// How the run ended, once it has (a run whose end-of-run files could not be written
+    /// has failed).
     pub fn ended(&self) -> Option<Ended> {
         let words = Context {
             scn: &self.scenario,
             surf: &self.surface,
             phase: self.phase,
         };
-        each!(&self.inner, s => s.outcome().map(|o| Ended {
+        let ended = each!(&self.inner, s => s.outcome().map(|o| Ended {
             status: o.status,
             reason: o
                 .failure
                 .as_ref()
                 .map(|f| describe(f, &words))
                 .or_else(|| o.reason.clone()),
-        }))
+        }));
+        match self.output.as_ref().and_then(|o| o.failed.clone()) {
+            Some(why) => ended.map(|_| Ended {
+                status: Status::Failed,
+                reason: Some(why),
+            }),
+            None => ended,
+        }
+    }
+
+    /// The status now and its reason: `running` until the run ends.
+    fn status_now(&self) -> (Status, Option<String>) {
+        match self.ended() {
+            Some(e) => (e.status, e.reason),
+            None => (Status::Running, None),
+        }
+    }
+
+    /// What the run's summary adds besides the model: the electrical layers (with the
+    /// resolution advice) and a coupled run's coupling and envelope.
+    fn sections(&self) -> Sections {
+        let advice = || self.advice.clone();
+        match &self.inner {
+            Loop::Mechanics(_) => Sections::default(),
+            Loop::Frozen(s) => Sections::of(
+                Some(with_advice(
+                    electro_summary(s.model().tissue(), &self.probe_nodes, &self.surface),
+                    advice(),
+                )),
+                None,
+            ),
+            Loop::Coupled(s) => {
+                let em = s.model();
+                let over_run = self
+                    .envelope
+                    .as_ref()
+                    .map(|e| e.lock().unwrap_or_else(|p| p.into_inner()).regions.clone())
+                    .unwrap_or_default();
+                let inflation = self.inflation.expect("a coupled run has an inflation");
+                Sections::of(
+                    Some(with_advice(
+                        coupled_electro_summary(em, &self.probe_nodes, &self.surface),
+                        advice(),
+                    )),
+                    Some(coupling_summary(em, &inflation, over_run)),
+                )
+            }
+        }
+    }
+
+    /// The summary of the run now, as `summary.json` holds it: `running` until the run ends,
+    /// then as `gastrosim run` ends it (the same numbers for the same scenario, apart from
+    /// wall times).
+    pub fn summary(&self) -> Summary {
+        let (status, reason) = self.status_now();
+        let sound = status != Status::Failed;
+        each!(&self.inner, s => {
+            let (_, tables) = final_tables(&self.surface, s.model(), sound);
+            summarize(
+                &self.scenario,
+                self.start,
+                self.surface.grid,
+                s.model(),
+                (status, reason),
+                &tables,
+                self.stepping.as_secs_f64(),
+                self.sections(),
+            )
+        })
+    }
+
+    /// The end-of-run files of a run with an output folder, once (its tables and
+    /// `summary.json`; the writers on the loop have written the rest), then the folder is
+    /// let go.
+    fn conclude_output(&mut self) {
+        let Some(dir) = self
+            .output
+            .as_ref()
+            .filter(|o| o.claim.is_some())
+            .map(|o| o.dir.clone())
+        else {
+            return;
+        };
+        let written = self.end_into(&dir);
+        let compacted = crate::output::guard::Manifest::compact(&dir);
+        if let Some(o) = self.output.as_mut() {
+            o.failed = match (written, compacted) {
+                (Err(e), _) => Some(e.to_string()),
+                (Ok(_), Err(e)) => Some(e.to_string()),
+                _ => None,
+            };
+            o.claim = None;
+        }
+    }
+
+    /// The tables and `summary.json` of the run now into `dir`, as a run's conclusion writes
+    /// them.
+    fn end_into(&self, dir: &Path) -> Result<Summary, RunError> {
+        let (status, reason) = self.status_now();
+        let failure =
+            (status == Status::Failed).then(|| (reason.clone().unwrap_or_default(), None));
+        let c = Conclusion::new(&self.scenario, dir, self.start, self.phase);
+        each!(&self.inner, s => c
+            .end(
+                &self.surface,
+                s.model(),
+                (status, reason),
+                failure,
+                self.stepping.as_secs_f64(),
+                self.sections(),
+            )
+            .map(|(summary, _)| summary))
+    }
+
+    /// Write the run as it is now into `dir`, in the files of `gastrosim run`: `scenario.toml`,
+    /// one VTK frame (`fields/frame_0000.vts`, `fields.pvd`), `probes.csv` (the samples so
+    /// far, and the traces figure of a coupled run), the maps of every field, `regions.csv`
+    /// (and a coupled run's `regions_over_run.csv`), and `summary.json` last (`running` if the
+    /// run has not ended). The time series that a run writes as it goes (earlier frames,
+    /// `regions_time.csv`, the maps at `output.maps_at_s`, the animation) are those of an
+    /// output folder given when the run is built ([`Self::with_output`]). The folder is
+    /// claimed as a run claims it; the run's own output folder is refused.
+    pub fn write(&self, dir: &Path) -> Result<Summary, RunError> {
+        if let Some(o) = &self.output {
+            let same = match (std::fs::canonicalize(&o.dir), std::fs::canonicalize(dir)) {
+                (Ok(a), Ok(b)) => a == b,
+                _ => o.dir == dir,
+            };
+            if same {
+                return Err(RunError::Scenario(crate::scenario::invalid(
+                    "out",
+                    dir.display(),
+                    "is the run's own output folder, which its writers fill as it goes and which is concluded when it ends: write the state now into another folder".into(),
+                )));
+            }
+        }
+        let claim = Claim::fresh(dir)?;
+        let result = self.snapshot_into(dir);
+        drop(claim);
+        let compacted = crate::output::guard::Manifest::compact(dir);
+        let summary = result?;
+        compacted?;
+        Ok(summary)
+    }
+
+    fn snapshot_into(&self, dir: &Path) -> Result<Summary, RunError> {
+        let o = &self.scenario.output;
+        write_atomic(
+            &dir.join("scenario.toml"),
+            self.scenario.to_toml().as_bytes(),
+        )?;
+        let sound = self.status_now().0 != Status::Failed;
+        each!(&self.inner, s => {
+            let m = s.model();
+            if o.vtk {
+                FrameWriter::new(dir, self.surface.clone()).write_frame(m, m.time())?;
+            }
+            if sound && o.maps {
+                crate::writers::write_maps(&dir.join("maps"), &self.surface, &m.fields())?;
+            }
+        });
+        if !self.probe_nodes.is_empty() {
+            let table = self.probes();
+            write_atomic(&dir.join("probes.csv"), table.to_csv().as_bytes())?;
+            #[cfg(feature = "plots")]
+            if self.phase == Phase::Coupled && o.figures {
+                super::phases::traces_figure(dir).draw(&table)?;
+            }
+        }
+        self.end_into(dir)
     }
 
     /// The nodal fields now (the arrays of the VTK frames), in the output units.
@@ -442,39 +789,17 @@ mod tests {
     /// for each kind of loop (the coupled one with its inflated state).
     #[test]
     fn a_saved_run_continues_bit_for_bit() {
-        let cases = [
-            cylinder(&["time.mode=dynamic", "time.t_end_s=0.004"]),
-            Scenario::builtin(
-                "waves",
-                &[
-                    "time.t_end_s=0.01".into(),
-                    "grid.around=16".into(),
-                    "grid.along=16".into(),
-                ],
-            )
-            .unwrap(),
-            Scenario::builtin(
-                "electromechanical",
-                &[
-                    "time.t_end_s=0.004".into(),
-                    "grid.around=16".into(),
-                    "grid.along=16".into(),
-                    "grid.electro_refinement=1".into(),
-                ],
-            )
-            .unwrap(),
-            // The electrical layers on a grid of their own.
-            Scenario::builtin(
-                "electromechanical",
-                &[
-                    "time.t_end_s=0.004".into(),
-                    "grid.around=12".into(),
-                    "grid.along=12".into(),
-                    "grid.electro_refinement=2".into(),
-                ],
-            )
-            .unwrap(),
-        ];
+        let mut cases = small_runs();
+        // The electrical layers on the mechanics grid.
+        cases.push(builtin(
+            "electromechanical",
+            &[
+                "time.t_end_s=0.004",
+                "grid.around=16",
+                "grid.along=16",
+                "grid.electro_refinement=1",
+            ],
+        ));
         let dir = tempfile::tempdir().unwrap();
         for (k, scn) in cases.iter().enumerate() {
             let mut whole = Live::new(scn, &mut Silent, None).unwrap();
@@ -501,6 +826,184 @@ mod tests {
         super::super::run(&cases[1], &out, &mut Silent).unwrap();
         let e = Live::load(&out.join(super::super::CHECKPOINT_FILE), None).unwrap_err();
         assert!(e.to_string().contains("gastrosim run --resume"), "{e}");
+    }
+
+    /// Every file of a run folder (but the lock and the manifest), by path.
+    fn files(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+        fn walk(root: &Path, d: &Path, out: &mut std::collections::BTreeMap<String, Vec<u8>>) {
+            for e in std::fs::read_dir(d).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    walk(root, &p, out);
+                } else {
+                    let rel = p.strip_prefix(root).unwrap().to_string_lossy().to_string();
+                    if !rel.starts_with(".gastrosim") && rel != super::super::CHECKPOINT_FILE {
+                        out.insert(rel, std::fs::read(&p).unwrap());
+                    }
+                }
+            }
+        }
+        let mut out = Default::default();
+        walk(dir, dir, &mut out);
+        out
+    }
+
+    /// A summary's JSON without its wall times (the one thing two runs do not share).
+    fn without_wall_times(json: &[u8]) -> serde_json::Value {
+        let mut v: serde_json::Value = serde_json::from_slice(json).unwrap();
+        let o = v.as_object_mut().unwrap();
+        o.remove("wall_s");
+        o.remove("node_steps_per_s");
+        v
+    }
+
+    /// Two run folders hold the same files with the same bytes, the summaries apart from
+    /// their wall times.
+    fn assert_same_folders(a: &Path, b: &Path, what: &str) {
+        let (fa, fb) = (files(a), files(b));
+        assert_eq!(
+            fa.keys().collect::<Vec<_>>(),
+            fb.keys().collect::<Vec<_>>(),
+            "{what}"
+        );
+        for (name, bytes) in &fa {
+            if name == "summary.json" {
+                assert_eq!(
+                    without_wall_times(bytes),
+                    without_wall_times(&fb[name]),
+                    "{what}"
+                );
+            } else {
+                assert!(*bytes == fb[name], "{what}: {name} differs");
+            }
+        }
+    }
+
+    /// A built-in scenario with `--set` entries.
+    fn builtin(name: &str, set: &[&str]) -> Scenario {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        Scenario::builtin(name, &set).unwrap()
+    }
+
+    /// One short run of each kind of loop: a dynamic cylinder, `waves` (frozen) and a
+    /// coupled run on an electrical grid of its own.
+    fn small_runs() -> Vec<Scenario> {
+        vec![
+            cylinder(&["time.mode=dynamic", "time.t_end_s=0.004"]),
+            builtin(
+                "waves",
+                &["time.t_end_s=0.01", "grid.around=16", "grid.along=16"],
+            ),
+            builtin(
+                "electromechanical",
+                &[
+                    "time.t_end_s=0.004",
+                    "grid.around=12",
+                    "grid.along=12",
+                    "grid.electro_refinement=2",
+                    "output.every_s=0.002",
+                ],
+            ),
+        ]
+    }
+
+    /// For one short run of each kind of loop, against the folder of `gastrosim run`:
+    /// - a live run with an output folder ends with that folder (the same files byte for
+    ///   byte, the same summary but for the wall times), and its `summary()` is that summary;
+    /// - one saved half-way and loaded goes on writing into its folder and ends the same;
+    /// - `write` at the end of a run without outputs gives the run's end-of-run files (the
+    ///   same tables, probes and summary, its last frame under the first frame's name), and
+    ///   half-way a `running` summary at the time now.
+    #[test]
+    fn live_runs_write_what_the_run_writes() {
+        let dir = tempfile::tempdir().unwrap();
+        for (k, scn) in small_runs().iter().enumerate() {
+            let path = |name: &str| dir.path().join(format!("{name}{k}"));
+            let run = super::super::run(scn, &path("run"), &mut Silent).unwrap();
+            let steps = run.summary.steps;
+            // Whole, with outputs.
+            let mut live = Live::with_output(scn, &path("live"), &mut Silent, None).unwrap();
+            let running: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(path("live").join("summary.json")).unwrap())
+                    .unwrap();
+            assert_eq!(running["status"], "running", "case {k}");
+            while !live.step(7) {}
+            assert_eq!(live.ended().unwrap().status, Status::Complete, "case {k}");
+            assert_same_folders(&path("run"), &path("live"), &format!("case {k}"));
+            assert_eq!(
+                without_wall_times(live.summary().to_json().as_bytes()),
+                without_wall_times(run.summary.to_json().as_bytes()),
+                "case {k}"
+            );
+            // The folder is let go once the run has ended.
+            drop(crate::output::guard::OutputLock::acquire(&path("live")).unwrap());
+            drop(live);
+            // Cut in two, with outputs.
+            let mut first = Live::with_output(scn, &path("cut"), &mut Silent, None).unwrap();
+            assert!(!first.step(steps / 2));
+            let ck = path("ck");
+            first.save(&ck).unwrap();
+            drop(first);
+            let mut second = Live::load(&ck, None).unwrap();
+            let cut = std::path::absolute(path("cut")).unwrap();
+            assert_eq!(second.output_dir(), Some(cut.as_path()));
+            while !second.step(1000) {}
+            assert_same_folders(&path("run"), &path("cut"), &format!("case {k}, cut"));
+            drop(second);
+            // Without outputs, written half-way and at the end.
+            let mut live = Live::new(scn, &mut Silent, None).unwrap();
+            assert!(!live.step(1), "case {k}: the run is longer than one step");
+            let mid = live.write(&path("w")).unwrap();
+            assert_eq!(mid.status, Status::Running, "case {k}");
+            assert!((mid.t_end - live.time_s()).abs() < 1e-12, "case {k}");
+            while !live.step(100) {}
+            let end = live.write(&path("w")).unwrap();
+            assert_eq!(end.status, Status::Complete, "case {k}");
+            let (fa, fb) = (files(&path("run")), files(&path("w")));
+            for name in [
+                "regions.csv",
+                "regions_over_run.csv",
+                "probes.csv",
+                "scenario.toml",
+            ] {
+                assert_eq!(fa.get(name), fb.get(name), "case {k}: {name}");
+            }
+            assert_eq!(
+                without_wall_times(&fa["summary.json"]),
+                without_wall_times(&fb["summary.json"]),
+                "case {k}"
+            );
+            let last = fa
+                .keys()
+                .filter(|n| n.starts_with("fields/frame_"))
+                .max()
+                .unwrap();
+            // The frame's own file name is not in it: the bytes are those of the last frame.
+            assert!(fa[last] == fb["fields/frame_0000.vts"], "case {k}: {last}");
+            assert_eq!(
+                fb.keys().filter(|n| n.starts_with("fields/")).count(),
+                1,
+                "case {k}: one frame, of the state now"
+            );
+            for (name, bytes) in &fb {
+                if name.starts_with("maps/") {
+                    assert!(fa.get(name) == Some(bytes), "case {k}: {name}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn write_refuses_the_runs_own_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let scn = cylinder(&["time.mode=dynamic", "time.t_end_s=0.002"]);
+        let live = Live::with_output(&scn, dir.path(), &mut Silent, None).unwrap();
+        let e = live.write(dir.path()).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        assert!(e.to_string().contains("own output folder"), "{e}");
+        // And a second run into the folder it holds is refused.
+        let e = Live::with_output(&scn, dir.path(), &mut Silent, None).unwrap_err();
+        assert_eq!(e.exit_code(), 2, "{e}");
     }
 
     #[test]

@@ -235,17 +235,45 @@ pub fn run_with(
     opts: &RunOptions,
 ) -> Result<RunOutcome, RunError> {
     check_memory(scn, opts.max_memory_bytes.unwrap_or_else(default_limit))?;
-    prepare_output_dir(out)?;
-    let _lock = OutputLock::acquire(out)?;
-    Manifest::read(out).remove_files()?;
-    let _recording = crate::output::atomic::record_into(out);
-    // A checkpoint of an earlier run (of a version without manifests) is not this run's.
-    let stale = out.join(CHECKPOINT_FILE);
-    if stale.exists() {
-        std::fs::remove_file(&stale).map_err(|e| OutputError::io(&stale, e))?;
-    }
+    let _claim = Claim::fresh(out)?;
     let result = dispatch(scn, out, obs, opts, None);
     finish_manifest(out, result)
+}
+
+/// An output folder held by one run: locked (a second run into it is refused) and recording
+/// what the run writes into its manifest, until it drops.
+#[derive(Debug)]
+pub(crate) struct Claim {
+    _lock: OutputLock,
+    _recording: crate::output::atomic::Recording,
+}
+
+impl Claim {
+    /// `out` for a new run: created if need be, locked, and emptied of the files the previous
+    /// run there wrote (its manifest, and the checkpoint of a version without manifests).
+    pub(crate) fn fresh(out: &Path) -> Result<Self, RunError> {
+        prepare_output_dir(out)?;
+        let lock = OutputLock::acquire(out)?;
+        Manifest::read(out).remove_files()?;
+        let recording = crate::output::atomic::record_into(out);
+        let stale = out.join(CHECKPOINT_FILE);
+        if stale.exists() {
+            std::fs::remove_file(&stale).map_err(|e| OutputError::io(&stale, e))?;
+        }
+        Ok(Self {
+            _lock: lock,
+            _recording: recording,
+        })
+    }
+
+    /// `out` of a run that goes on: locked and recording, its files kept.
+    pub(crate) fn resumed(out: &Path) -> Result<Self, RunError> {
+        let lock = OutputLock::acquire(out)?;
+        Ok(Self {
+            _lock: lock,
+            _recording: crate::output::atomic::record_into(out),
+        })
+    }
 }
 
 /// Continue the run in `out` from its checkpoint (`checkpoint.gsck`), with the scenario the
@@ -263,8 +291,8 @@ pub fn resume(
             "is not a folder of a run".into(),
         )));
     }
-    let _lock = OutputLock::acquire(out)?;
     let path = out.join(CHECKPOINT_FILE);
+    let _claim = Claim::resumed(out)?;
     if !path.exists() {
         return Err(RunError::Scenario(crate::scenario::invalid(
             "--resume",
@@ -274,7 +302,6 @@ pub fn resume(
             ),
         )));
     }
-    let _recording = crate::output::atomic::record_into(out);
     let ck = read_checkpoint(out)?;
     let source = path.display().to_string();
     let scn = Scenario::from_toml(&ck.scenario, Some(&source), &[])?;
@@ -285,7 +312,7 @@ pub fn resume(
 
 /// Compact the manifest of `out` (the commits appended to it); a run that succeeded and
 /// whose manifest cannot be written has failed.
-fn finish_manifest(
+pub(super) fn finish_manifest(
     out: &Path,
     result: Result<RunOutcome, RunError>,
 ) -> Result<RunOutcome, RunError> {

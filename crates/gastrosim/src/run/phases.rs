@@ -25,6 +25,7 @@ use crate::writers::{
     write_maps, EnvelopeRecorder, FrameWriter, MapsWriter, ProbeWriter, RegionsWriter,
 };
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// How often the progress is reported (s of wall time).
@@ -159,30 +160,70 @@ fn grid_note(g: crate::grid::Grid, volume: f64) -> String {
     )
 }
 
-/// The writers every run with a surface gets from `[output]`: VTK frames, probe traces and
-/// maps at the listed times and at the end.
-fn add_writers<'a, M: Model + 'a>(
+/// The writers of a run's main loop into `out`, as `[output]` asks: the probe traces, the VTK
+/// frames and the maps of every run; a coupled run's also `regions_time.csv`, the envelope
+/// over the run (`envelope`, recorded between the two on the loop), the probe traces figure,
+/// the animation and the Fig. 2 analogues. The one place they are chosen, for `gastrosim run`
+/// and for a [`super::Live`] run with an output folder.
+pub(super) fn attach_writers<'a, M: Model + 'a>(
     sim: &mut Simulation<'a, M>,
     scn: &Scenario,
-    surf: &'a ReferenceSurface,
+    surf: &Arc<ReferenceSurface>,
     out: &Path,
     probes: &[(String, usize)],
+    envelope: Option<EnvelopeRecorder>,
 ) {
     let o = &scn.output;
+    let coupled = envelope.is_some();
     let every = o.every_s.map_or(f64::INFINITY, |s| s * units::SECOND);
     if !probes.is_empty() {
-        let flush = Schedule::every_ms(every);
-        sim.add_callback(
-            Schedule::every_ms(o.probe_every_ms),
-            ProbeWriter::new(out, probes, flush),
-        );
+        let writer = ProbeWriter::new(out, probes, Schedule::every_ms(every));
+        #[cfg(feature = "plots")]
+        let writer = if coupled && o.figures {
+            writer.with_figure(traces_figure(out))
+        } else {
+            writer
+        };
+        sim.add_callback(Schedule::every_ms(o.probe_every_ms), writer);
     }
     if o.vtk {
-        sim.add_callback(Schedule::every_ms(every), FrameWriter::new(out, surf));
+        sim.add_callback(
+            Schedule::every_ms(every),
+            FrameWriter::new(out, surf.clone()),
+        );
     }
+    if let Some(peaks) = envelope {
+        sim.add_callback(
+            Schedule::every_ms(every),
+            RegionsWriter::new(out, surf.clone()),
+        );
+        sim.add_callback(Schedule::every_ms(o.peaks_every_ms), peaks);
+        #[cfg(feature = "plots")]
+        if o.figures {
+            sim.add_callback(
+                Schedule::every_ms(o.animation_every_s * units::SECOND),
+                crate::writers::AnimationWriter::new(
+                    &out.join("figures").join("animation.gif"),
+                    "φ_c, φ_l and T_c on the open surface",
+                    surf.clone(),
+                    &[
+                        ("phi_c", "φ_c (mV)"),
+                        ("phi_l", "φ_l (mV)"),
+                        ("T_c", "T_c (mN/cm)"),
+                    ],
+                ),
+            );
+        }
+    }
+    let maps = MapsWriter::new(out, surf.clone(), o.maps);
+    let maps = if coupled && o.figures {
+        maps.with_fig2(&["phi_l", "phi_c"])
+    } else {
+        maps
+    };
     sim.add_callback(
         Schedule::at_ms(o.maps_at_s.iter().map(|s| s * units::SECOND)),
-        MapsWriter::new(out, surf, o.maps),
+        maps,
     );
 }
 
@@ -210,9 +251,10 @@ pub(super) fn run_mechanics(
     ));
     let (t_end_s, tolerance) = (resolved.time.t_end_s, resolved.time.tolerance);
     let dynamic = stepper.mode() == Mode::Dynamic;
+    let surf = Arc::new(surf);
     let (model, outcome) = {
         let mut sim = mechanics_loop(&resolved, stepper, &surf);
-        add_writers(&mut sim, &resolved, &surf, out, &probes);
+        attach_writers(&mut sim, &resolved, &surf, out, &probes, None);
         let phase = if dynamic { "dynamics" } else { "relaxation" };
         let goal = if dynamic {
             Goal::Time(t_end_s)
@@ -221,7 +263,12 @@ pub(super) fn run_mechanics(
         };
         run_reporting(sim, obs, phase, goal, &session)?
     };
-    c.conclude(surf, &model, outcome, Sections::default())
+    c.conclude(
+        Arc::unwrap_or_clone(surf),
+        &model,
+        outcome,
+        Sections::default(),
+    )
 }
 
 /// The log line of one layer's propagation.
@@ -252,7 +299,7 @@ fn layer_notes(tissue: &Tissue<Cell>, obs: &mut dyn Observer) {
 
 /// The resolution advice for the electrical layers at the positions `x` (cm) on `grid`
 /// ([`super::resolution`]): each line logged, the warnings as warnings.
-fn resolution_advice(
+pub(super) fn resolution_advice(
     scn: &Scenario,
     grid: crate::grid::Grid,
     x: &[crate::vec3::V3],
@@ -270,7 +317,7 @@ fn resolution_advice(
 }
 
 /// `e` with the resolution advice measured before the run: its warnings first.
-fn with_advice(
+pub(super) fn with_advice(
     mut e: crate::output::summary::ElectroSummary,
     advice: Vec<super::resolution::Advice>,
 ) -> crate::output::summary::ElectroSummary {
@@ -287,7 +334,7 @@ fn with_advice(
 
 /// The electrical layers' grid and positions (cm) of a coupled run whose mechanics are at
 /// `x_mech` on `surf`: its electrical grid of its own (the positions prolonged) or `surf`'s.
-fn electrical_positions(
+pub(super) fn electrical_positions(
     egrid: Option<&crate::transfer::ElectroGrid>,
     surf: &ReferenceSurface,
     x_mech: &[crate::vec3::V3],
@@ -339,14 +386,20 @@ pub(super) fn run_frozen(
     layer_notes(&tissue, obs);
     let advice = resolution_advice(&resolved, g, &surf.x, obs)?;
     let t_end_s = resolved.time.t_end_s;
+    let surf = Arc::new(surf);
     let (model, outcome) = {
         let model = FrozenElectro::new(tissue, surf.x.clone(), surf.volume());
         let mut sim = timed_loop(&resolved, model);
-        add_writers(&mut sim, &resolved, &surf, out, &probes);
+        attach_writers(&mut sim, &resolved, &surf, out, &probes, None);
         run_reporting(sim, obs, "electrical", Goal::Time(t_end_s), &session)?
     };
     let electro = with_advice(electro_summary(model.tissue(), &probes, &surf), advice);
-    c.conclude(surf, &model, outcome, Sections::of(Some(electro), None))
+    c.conclude(
+        Arc::unwrap_or_clone(surf),
+        &model,
+        outcome,
+        Sections::of(Some(electro), None),
+    )
 }
 
 /// The membrane inflated to static equilibrium (§5.1), ready to be coupled.
@@ -364,6 +417,59 @@ pub struct Inflated {
     pub pressure: f64,
     /// Mechanical fields of the inflated state (the paper's Fig. 1).
     pub fields: Vec<Field>,
+}
+
+impl Inflated {
+    /// What a coupled run's summary says of its inflation.
+    pub(super) fn facts(&self) -> InflationFacts {
+        InflationFacts {
+            steps: self.steps,
+            residual: self.residual,
+            volume: self.volume,
+            pressure: self.pressure,
+        }
+    }
+}
+
+/// What a coupled run's summary says of its inflation (internal units).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct InflationFacts {
+    steps: u64,
+    residual: f64,
+    /// cm³.
+    volume: f64,
+    /// mN/cm².
+    pressure: f64,
+}
+
+/// The coupling section of a coupled run's summary: its inflation, the coupled model's steps
+/// and energy balance now, and the per-region envelope over the run.
+pub(super) fn coupling_summary(
+    em: &Electromechanics,
+    inflation: &InflationFacts,
+    regions_over_run: std::collections::BTreeMap<
+        String,
+        std::collections::BTreeMap<String, crate::output::tables::Stats>,
+    >,
+) -> CouplingSummary {
+    let (budget, energy_change, energy_balance_residual) = em.energy_balance();
+    CouplingSummary {
+        inflation_steps: inflation.steps,
+        inflation_residual: inflation.residual,
+        inflated_volume_ml: inflation.volume / units::ML,
+        inflated_pressure_kpa: units::to_kpa(inflation.pressure),
+        dt_mech_ms: em.dt_mech(),
+        ep_steps_per_mech_step: em.ep_steps_per_mech_step(),
+        mech_steps_per_macro_step: em.mech_steps_per_macro_step(),
+        mech_step_halvings: em.step_halvings(),
+        mech_limit_ms: em.start_limit(),
+        mech_steps: em.stepper().steps(),
+        max_active_mn_per_cm: em.max_active(),
+        budget,
+        energy_change,
+        energy_balance_residual,
+        regions_over_run,
+    }
 }
 
 /// Why an inflation did not give an inflated membrane.
@@ -680,7 +786,7 @@ fn ill_posed(scn: &Scenario) -> Option<String> {
 }
 
 /// The maps and the Fig. 1 analogues of the inflated state, as `[output]` asks.
-fn write_inflated(
+pub(super) fn write_inflated(
     out: &Path,
     o: &crate::scenario::OutputSpec,
     surf: &ReferenceSurface,
@@ -698,7 +804,7 @@ fn write_inflated(
 
 /// The probe traces figure of the coupled phase.
 #[cfg(feature = "plots")]
-fn traces_figure(out: &Path) -> crate::writers::TracesFigure {
+pub(super) fn traces_figure(out: &Path) -> crate::writers::TracesFigure {
     crate::writers::TracesFigure {
         path: out.join("figures").join("probes.png"),
         title: "Probe traces (coupled phase)".into(),
@@ -796,8 +902,7 @@ pub(super) fn run_electromechanical(
         },
     };
     session.carry(carry_inflated(&inflated));
-    let (inflation_steps, inflation_residual) = (inflated.steps, inflated.residual);
-    let (inflated_volume, inflated_pressure) = (inflated.volume, inflated.pressure);
+    let inflation = inflated.facts();
     let o = &resolved.output;
     // The advice on the inflated surface, where the layers live.
     let advice = {
@@ -855,77 +960,24 @@ pub(super) fn run_electromechanical(
             "note: {why}: the contracting wall has no equilibrium beyond a load that falls under refinement, and the run does not converge (docs/verification.md, \"Well-posedness of the contracting membrane\")"
         ));
     }
-    let every = o.every_s.map_or(f64::INFINITY, |s| s * units::SECOND);
     let t_end_s = resolved.time.t_end_s;
-    let mut peaks = EnvelopeRecorder::new(&surf);
+    let surf = Arc::new(surf);
+    let peaks = EnvelopeRecorder::new(surf.clone());
+    let envelope = peaks.shared();
     let (em, outcome) = {
         let mut sim = timed_loop(&resolved, em);
-        if !probes.is_empty() {
-            let probe_writer = ProbeWriter::new(out, &probes, Schedule::every_ms(every));
-            #[cfg(feature = "plots")]
-            let probe_writer = if o.figures {
-                probe_writer.with_figure(traces_figure(out))
-            } else {
-                probe_writer
-            };
-            sim.add_callback(Schedule::every_ms(o.probe_every_ms), probe_writer);
-        }
-        if o.vtk {
-            sim.add_callback(Schedule::every_ms(every), FrameWriter::new(out, &surf));
-        }
-        sim.add_callback(Schedule::every_ms(every), RegionsWriter::new(out, &surf));
-        sim.add_callback(Schedule::every_ms(o.peaks_every_ms), &mut peaks);
-        #[cfg(feature = "plots")]
-        if o.figures {
-            sim.add_callback(
-                Schedule::every_ms(o.animation_every_s * units::SECOND),
-                crate::writers::AnimationWriter::new(
-                    &out.join("figures").join("animation.gif"),
-                    "φ_c, φ_l and T_c on the open surface",
-                    &surf,
-                    &[
-                        ("phi_c", "φ_c (mV)"),
-                        ("phi_l", "φ_l (mV)"),
-                        ("T_c", "T_c (mN/cm)"),
-                    ],
-                ),
-            );
-        }
-        let maps = MapsWriter::new(out, &surf, o.maps);
-        let maps = if o.figures {
-            maps.with_fig2(&["phi_l", "phi_c"])
-        } else {
-            maps
-        };
-        sim.add_callback(
-            Schedule::at_ms(o.maps_at_s.iter().map(|s| s * units::SECOND)),
-            maps,
-        );
+        attach_writers(&mut sim, &resolved, &surf, out, &probes, Some(peaks));
         run_reporting(sim, obs, "coupled", Goal::Time(t_end_s), &session)?
     };
-    let (budget, energy_change, energy_balance_residual) = em.energy_balance();
-    let envelope = peaks.envelope().regions.clone();
-    drop(peaks);
-    let coupling = CouplingSummary {
-        inflation_steps,
-        inflation_residual,
-        inflated_volume_ml: inflated_volume / units::ML,
-        inflated_pressure_kpa: units::to_kpa(inflated_pressure),
-        dt_mech_ms: em.dt_mech(),
-        ep_steps_per_mech_step: em.ep_steps_per_mech_step(),
-        mech_steps_per_macro_step: em.mech_steps_per_macro_step(),
-        mech_step_halvings: em.step_halvings(),
-        mech_limit_ms: em.start_limit(),
-        mech_steps: em.stepper().steps(),
-        max_active_mn_per_cm: em.max_active(),
-        budget,
-        energy_change,
-        energy_balance_residual,
-        regions_over_run: envelope,
-    };
+    let regions_over_run = envelope
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .regions
+        .clone();
+    let coupling = coupling_summary(&em, &inflation, regions_over_run);
     let electro = with_advice(coupled_electro_summary(&em, &probes, &surf), advice);
     c.conclude(
-        surf,
+        Arc::unwrap_or_clone(surf),
         &em,
         outcome,
         Sections::of(Some(electro), Some(coupling)),

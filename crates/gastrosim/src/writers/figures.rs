@@ -9,6 +9,7 @@ use crate::simulation::{Callback, Clock, Control, Done, End, Next};
 use crate::units;
 use crate::vec3::V3;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 fn err(path: &Path) -> impl FnOnce(crate::plot::PlotError) -> OutputError {
     let path = path.to_path_buf();
@@ -74,22 +75,22 @@ pub fn field_figures(
 
 /// Snapshots of fields for the animation: at the start and on its schedule; the GIF is
 /// written at the end (also after a failure: it shows how the run got there).
-pub struct AnimationWriter<'a> {
+pub struct AnimationWriter {
     path: PathBuf,
     title: String,
-    surface: &'a ReferenceSurface,
+    surface: Arc<ReferenceSurface>,
     /// Times (s).
     t: Vec<f64>,
     /// `(caption, field name, frames)`.
     fields: Vec<(String, &'static str, Vec<Vec<f64>>)>,
 }
 
-impl<'a> AnimationWriter<'a> {
+impl AnimationWriter {
     /// Record these fields `(name, caption)` for the GIF `path`.
     pub fn new(
         path: &Path,
         title: &str,
-        surface: &'a ReferenceSurface,
+        surface: Arc<ReferenceSurface>,
         fields: &[(&'static str, &str)],
     ) -> Self {
         Self {
@@ -119,7 +120,7 @@ impl<'a> AnimationWriter<'a> {
 
     /// Write the GIF (fixed colour range per field: its min..max over all frames).
     fn write(&self) -> Result<(), OutputError> {
-        let (path, title, surf) = (&self.path, &self.title, self.surface);
+        let (path, title, surf) = (&self.path, &self.title, &*self.surface);
         if self.t.is_empty() {
             return Ok(());
         }
@@ -167,7 +168,7 @@ impl<'a> AnimationWriter<'a> {
     }
 }
 
-impl<M: Model> Callback<M> for AnimationWriter<'_> {
+impl<M: Model> Callback<M> for AnimationWriter {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
         self.push(units::to_seconds(clock.t), &model.fields());
         Ok(Control::Continue)

@@ -8,19 +8,20 @@ use crate::simulation::{Callback, Clock, Control, Done, End, Next};
 use crate::state::{State, StateError};
 use crate::units;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Writes `fields/frame_NNNN.vts` at the start, on its schedule and at the end (when the
 /// last frame is not already at the final time), and keeps `fields.pvd` listing them.
-pub struct FrameWriter<'a> {
+pub struct FrameWriter {
     dir: PathBuf,
-    surface: &'a ReferenceSurface,
+    surface: Arc<ReferenceSurface>,
     pvd: PvdCollection,
     count: usize,
 }
 
-impl<'a> FrameWriter<'a> {
+impl FrameWriter {
     /// Frames into `out` for a model on `surface`.
-    pub fn new(out: &Path, surface: &'a ReferenceSurface) -> Self {
+    pub fn new(out: &Path, surface: Arc<ReferenceSurface>) -> Self {
         Self {
             dir: out.to_path_buf(),
             surface,
@@ -34,7 +35,8 @@ impl<'a> FrameWriter<'a> {
         self.count
     }
 
-    fn write<M: Model>(&mut self, model: &M, t_ms: f64) -> Result<(), OutputError> {
+    /// Write a frame of `model` at `t_ms` (ms) now, and list it in `fields.pvd`.
+    pub fn write_frame<M: Model>(&mut self, model: &M, t_ms: f64) -> Result<(), OutputError> {
         let t_s = units::to_seconds(t_ms);
         let name = format!("frame_{:04}.vts", self.count);
         let path = self.dir.join("fields").join(&name);
@@ -78,15 +80,15 @@ impl<'a> FrameWriter<'a> {
     }
 }
 
-impl<M: Model> Callback<M> for FrameWriter<'_> {
+impl<M: Model> Callback<M> for FrameWriter {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
-        self.write(model, clock.t)?;
+        self.write_frame(model, clock.t)?;
         Ok(Control::Continue)
     }
     fn finalize(&mut self, model: &mut M, clock: &Clock, end: &End) -> Done {
         let t_s = units::to_seconds(clock.t);
         if end.sound() && self.pvd.entries().last().map(|e| e.0) != Some(t_s) {
-            self.write(model, clock.t)?;
+            self.write_frame(model, clock.t)?;
         }
         Ok(())
     }

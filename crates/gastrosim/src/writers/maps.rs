@@ -7,6 +7,7 @@ use crate::output::OutputError;
 use crate::simulation::{Callback, Clock, Control, Done, End, Next};
 use crate::units;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Write one PNG map per field on the open surface envelope into `dir` (`<field>.png`),
 /// with region boundaries and names; the force maps hatch the wrinkled nodes. Without the
@@ -70,16 +71,16 @@ pub(crate) fn envelope_spec<'a>(
 /// Writes `maps/t_<time>s/` at each listed time (its schedule) and `maps/` at the end of a
 /// run that did not fail; with `fig2`, also the 3D view and envelope of those fields at the
 /// listed times into `figures/` (the paper's Fig. 2 analogues).
-pub struct MapsWriter<'a> {
+pub struct MapsWriter {
     out: PathBuf,
-    surface: &'a ReferenceSurface,
+    surface: Arc<ReferenceSurface>,
     final_maps: bool,
     fig2: &'static [&'static str],
 }
 
-impl<'a> MapsWriter<'a> {
+impl MapsWriter {
     /// Maps into `out/maps`; `final_maps` also writes the final state's maps.
-    pub fn new(out: &Path, surface: &'a ReferenceSurface, final_maps: bool) -> Self {
+    pub fn new(out: &Path, surface: Arc<ReferenceSurface>, final_maps: bool) -> Self {
         Self {
             out: out.to_path_buf(),
             surface,
@@ -97,7 +98,7 @@ impl<'a> MapsWriter<'a> {
     fn at_time<M: Model>(&self, model: &M, t_s: f64) -> Result<(), OutputError> {
         let dir = self.out.join("maps").join(format!("t_{t_s:.3}s"));
         let fields = model.fields();
-        write_maps(&dir, self.surface, &fields)?;
+        write_maps(&dir, &self.surface, &fields)?;
         #[cfg(feature = "plots")]
         for name in self.fig2 {
             if let Some(f) = fields.iter().find(|f| f.name == *name) {
@@ -106,7 +107,7 @@ impl<'a> MapsWriter<'a> {
                     &self.out.join("figures"),
                     &format!("fig2_{name}_t_{t_s:.3}s"),
                     &title,
-                    self.surface,
+                    &self.surface,
                     model.positions(),
                     f,
                     None,
@@ -117,7 +118,7 @@ impl<'a> MapsWriter<'a> {
     }
 }
 
-impl<M: Model> Callback<M> for MapsWriter<'_> {
+impl<M: Model> Callback<M> for MapsWriter {
     fn initialize(&mut self, _m: &mut M, _c: &Clock) -> Next {
         Ok(Control::Continue)
     }
@@ -127,7 +128,7 @@ impl<M: Model> Callback<M> for MapsWriter<'_> {
     }
     fn finalize(&mut self, model: &mut M, _clock: &Clock, end: &End) -> Done {
         if end.sound() && self.final_maps {
-            write_maps(&self.out.join("maps"), self.surface, &model.fields())?;
+            write_maps(&self.out.join("maps"), &self.surface, &model.fields())?;
         }
         Ok(())
     }

@@ -117,6 +117,58 @@ pub struct TracesFigure {
     pub panels: Vec<(&'static str, &'static str)>,
 }
 
+impl TracesFigure {
+    /// Draw the traces of `t` (nothing before two samples).
+    #[cfg(feature = "plots")]
+    pub fn draw(&self, t: &ProbeTable) -> Result<(), OutputError> {
+        use crate::plot::{write_traces_png, PanelSpec, Series};
+        if t.probes.is_empty() || t.t.len() < 2 {
+            return Ok(());
+        }
+        if let Some(dir) = self.path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| OutputError::io(dir, e))?;
+        }
+        let traces: Vec<Vec<Vec<f64>>> = self
+            .panels
+            .iter()
+            .map(|(_, q)| {
+                (0..t.probes.len())
+                    .map(|p| t.trace(p, q).unwrap_or_else(|| vec![f64::NAN; t.t.len()]))
+                    .collect()
+            })
+            .collect();
+        let panels: Vec<PanelSpec> = self
+            .panels
+            .iter()
+            .zip(&traces)
+            .map(|((label, _), per)| PanelSpec {
+                y_label: label,
+                series: per
+                    .iter()
+                    .zip(&t.probes)
+                    .map(|(y, name)| Series {
+                        label: name,
+                        t: &t.t,
+                        y,
+                    })
+                    .collect(),
+            })
+            .collect();
+        write_traces_png(&self.path, &self.title, "t (s)", &panels).map_err(|source| {
+            OutputError::Plot {
+                path: self.path.clone(),
+                source,
+            }
+        })
+    }
+
+    /// Without plots, no figure.
+    #[cfg(not(feature = "plots"))]
+    pub fn draw(&self, _t: &ProbeTable) -> Result<(), OutputError> {
+        Ok(())
+    }
+}
+
 /// Samples the model's probe quantities at the probe nodes: at the start and on its
 /// schedule; rewrites `probes.csv` whenever `flush` is due and at the end.
 pub struct ProbeWriter {
@@ -160,53 +212,11 @@ impl ProbeWriter {
         write_atomic(&self.path, self.table.to_csv().as_bytes())
     }
 
-    #[cfg(feature = "plots")]
     fn write_figure(&self) -> Result<(), OutputError> {
-        use crate::plot::{write_traces_png, PanelSpec, Series};
-        let Some(fig) = &self.figure else {
-            return Ok(());
-        };
-        let t = &self.table;
-        if t.probes.is_empty() || t.t.len() < 2 {
-            return Ok(());
+        match &self.figure {
+            Some(fig) => fig.draw(&self.table),
+            None => Ok(()),
         }
-        let traces: Vec<Vec<Vec<f64>>> = fig
-            .panels
-            .iter()
-            .map(|(_, q)| {
-                (0..t.probes.len())
-                    .map(|p| t.trace(p, q).unwrap_or_else(|| vec![f64::NAN; t.t.len()]))
-                    .collect()
-            })
-            .collect();
-        let panels: Vec<PanelSpec> = fig
-            .panels
-            .iter()
-            .zip(&traces)
-            .map(|((label, _), per)| PanelSpec {
-                y_label: label,
-                series: per
-                    .iter()
-                    .zip(&t.probes)
-                    .map(|(y, name)| Series {
-                        label: name,
-                        t: &t.t,
-                        y,
-                    })
-                    .collect(),
-            })
-            .collect();
-        write_traces_png(&fig.path, &fig.title, "t (s)", &panels).map_err(|source| {
-            OutputError::Plot {
-                path: fig.path.clone(),
-                source,
-            }
-        })
-    }
-
-    #[cfg(not(feature = "plots"))]
-    fn write_figure(&self) -> Result<(), OutputError> {
-        Ok(())
     }
 }
 

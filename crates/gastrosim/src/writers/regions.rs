@@ -11,32 +11,33 @@ use crate::simulation::{Callback, Clock, Control, Done, End, Next};
 use crate::state::{opt_to_f64, State, StateError};
 use crate::units;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 /// Appends the per-region statistics of every field to `regions_time.csv` (rewritten each
 /// time) at the start, on its schedule and at the end (unless the last row is already at the
 /// final time).
-pub struct RegionsWriter<'a> {
+pub struct RegionsWriter {
     path: PathBuf,
-    surface: &'a ReferenceSurface,
+    surface: Arc<ReferenceSurface>,
     area: Vec<f64>,
     text: String,
     last_t: Option<f64>,
 }
 
-impl<'a> RegionsWriter<'a> {
+impl RegionsWriter {
     /// Tables of the model on `surface` into `out/regions_time.csv`.
-    pub fn new(out: &Path, surface: &'a ReferenceSurface) -> Self {
+    pub fn new(out: &Path, surface: Arc<ReferenceSurface>) -> Self {
         Self {
             path: out.join("regions_time.csv"),
-            surface,
             area: surface.nodal_areas(),
+            surface,
             text: "t (s),region,field,unit,min,mean,max\n".into(),
             last_t: None,
         }
     }
 
     fn emit<M: Model>(&mut self, model: &M, t_ms: f64) -> Done {
-        let s = self.surface;
+        let s = &*self.surface;
         let tables = FieldTables::new(&model.fields(), &self.area, &s.region, &s.region_names);
         let t_s = units::to_seconds(t_ms);
         tables.time_rows(t_s, &mut self.text);
@@ -45,7 +46,7 @@ impl<'a> RegionsWriter<'a> {
     }
 }
 
-impl<M: Model> Callback<M> for RegionsWriter<'_> {
+impl<M: Model> Callback<M> for RegionsWriter {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
         self.emit(model, clock.t)?;
         Ok(Control::Continue)
@@ -70,38 +71,43 @@ impl<M: Model> Callback<M> for RegionsWriter<'_> {
 /// Merges the per-region statistics of every field into an [`Envelope`] at the start, on its
 /// schedule and at the end: the smallest minimum and largest maximum over the sampled
 /// states, and the mean of the area-weighted means.
-pub struct EnvelopeRecorder<'a> {
-    surface: &'a ReferenceSurface,
+pub struct EnvelopeRecorder {
+    surface: Arc<ReferenceSurface>,
     area: Vec<f64>,
-    envelope: Envelope,
+    envelope: Arc<Mutex<Envelope>>,
     last_t: Option<f64>,
 }
 
-impl<'a> EnvelopeRecorder<'a> {
+impl EnvelopeRecorder {
     /// The envelope of the model's fields on `surface`.
-    pub fn new(surface: &'a ReferenceSurface) -> Self {
+    pub fn new(surface: Arc<ReferenceSurface>) -> Self {
         Self {
-            surface,
             area: surface.nodal_areas(),
-            envelope: Envelope::default(),
+            surface,
+            envelope: Arc::default(),
             last_t: None,
         }
     }
 
     /// The envelope over the samples so far.
-    pub fn envelope(&self) -> &Envelope {
-        &self.envelope
+    pub fn envelope(&self) -> Envelope {
+        lock(&self.envelope).clone()
+    }
+
+    /// The envelope, shared: it follows the samples while the recorder is on a loop.
+    pub fn shared(&self) -> Arc<Mutex<Envelope>> {
+        self.envelope.clone()
     }
 
     fn sample<M: Model>(&mut self, model: &M, t_ms: f64) {
-        let s = self.surface;
+        let s = &*self.surface;
         let tables = FieldTables::new(&model.fields(), &self.area, &s.region, &s.region_names);
-        self.envelope.add(&tables);
+        lock(&self.envelope).add(&tables);
         self.last_t = Some(t_ms);
     }
 }
 
-impl<M: Model> Callback<M> for EnvelopeRecorder<'_> {
+impl<M: Model> Callback<M> for EnvelopeRecorder {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
         self.sample(model, clock.t);
         Ok(Control::Continue)
@@ -114,13 +120,17 @@ impl<M: Model> Callback<M> for EnvelopeRecorder<'_> {
     }
     fn save_state(&self, prefix: &str, out: &mut State) {
         out.put_f64(&format!("{prefix}.last_t"), &[opt_to_f64(self.last_t)]);
-        self.envelope.save_state(&format!("{prefix}.envelope"), out);
+        lock(&self.envelope).save_state(&format!("{prefix}.envelope"), out);
     }
     fn restore_state(&mut self, prefix: &str, s: &State) -> Result<(), StateError> {
         self.last_t = crate::state::f64_to_opt(s.f64s_exact(&format!("{prefix}.last_t"), 1)?[0]);
-        self.envelope
-            .restore_state(&format!("{prefix}.envelope"), s)
+        lock(&self.envelope).restore_state(&format!("{prefix}.envelope"), s)
     }
+}
+
+/// The envelope, whoever held the lock last (a sample is added whole or not at all).
+fn lock(e: &Mutex<Envelope>) -> std::sync::MutexGuard<'_, Envelope> {
+    e.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 #[cfg(test)]
