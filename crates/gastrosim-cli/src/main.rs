@@ -91,6 +91,18 @@ enum Cmd {
     },
     /// List the built-in scenarios.
     Scenarios,
+    /// Every key of a scenario file with its unit, default (and the built-in scenarios' own
+    /// values), allowed values and meaning: the tables of docs/parameters.md.
+    Keys {
+        /// Only the keys that start with this (e.g. `electro.` or `pacemaker`).
+        prefix: Option<String>,
+        /// Print the tables as docs/parameters.md holds them (Markdown).
+        #[arg(long, conflicts_with = "json")]
+        markdown: bool,
+        /// Print them as JSON (one object per key).
+        #[arg(long)]
+        json: bool,
+    },
     /// Run a single cell under a stimulus train: `cell.csv` (every state and current),
     /// `cell.png` (φ and Ca²⁺) and `cell.toml` (the experiment, which `gastrosim cell
     /// cell.toml` runs again).
@@ -1022,6 +1034,11 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
             .and_then(|s| converge_cmd(&s, &axis, levels, ratio, times, &out, fresh)),
         Cmd::Verify { only } => verify_cmd(only.as_deref()),
         Cmd::Bench { quick, out } => bench_cmd(quick, &out),
+        Cmd::Keys {
+            prefix,
+            markdown,
+            json,
+        } => keys_cmd(prefix.as_deref().unwrap_or(""), markdown, json),
         Cmd::Scenarios => {
             for (name, desc, _) in BUILTINS {
                 println!("{name:<14} {desc}");
@@ -1029,4 +1046,55 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
             Ok(())
         }
     }
+}
+
+/// `gastrosim keys`: the key registry, as a list, Markdown tables or JSON.
+fn keys_cmd(prefix: &str, markdown: bool, json: bool) -> Result<(), Failure> {
+    use gastrosim::scenario::keys;
+    let all = keys::describe();
+    let chosen: Vec<&keys::Described> = all.iter().filter(|d| d.key.starts_with(prefix)).collect();
+    if chosen.is_empty() {
+        return Err(Failure {
+            code: 2,
+            msg: format!(
+                "keys {prefix}: no key starts with it; the tables are {}",
+                keys::tables()
+                    .iter()
+                    .map(|t| if t.is_empty() {
+                        "(top level)".to_string()
+                    } else {
+                        t.clone()
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        });
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&chosen).unwrap_or_default()
+        );
+    } else if markdown {
+        for t in keys::tables() {
+            if chosen.iter().any(|d| d.table == t) {
+                let title = if t.is_empty() {
+                    "(top level)".into()
+                } else {
+                    format!("[{t}]")
+                };
+                println!("<!-- keys {title} -->\n{}", keys::markdown(&t));
+            }
+        }
+    } else {
+        for d in chosen {
+            println!("{}  ({})", d.key, d.unit);
+            println!("    default  {}", d.default_text());
+            if !d.allowed.is_empty() {
+                println!("    allowed  {}", d.allowed);
+            }
+            println!("    {}", d.meaning);
+        }
+    }
+    Ok(())
 }

@@ -919,3 +919,40 @@ fn quiet_verbose_completions_and_a_rerunnable_cell() {
     ]);
     assert_eq!(o.status.code(), Some(2), "a file and --model conflict");
 }
+
+/// `gastrosim keys`: the registry with the schema's defaults and the built-ins' own values;
+/// Markdown as docs/parameters.md holds it; JSON; an unknown prefix is one line, exit 2.
+#[test]
+fn keys_lists_every_key_with_its_default() {
+    let o = run(&["keys", "pressure.p_kPa"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.starts_with("pressure.p_kPa  (kPa)"), "{text}");
+    assert!(
+        text.contains("default  0.2 (") && text.contains("`inflation`: 0.05"),
+        "{text}"
+    );
+    let o = run(&["keys", "--json"]);
+    let all: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let keys: Vec<&str> = all
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k["key"].as_str().unwrap())
+        .collect();
+    for k in [
+        "time.t_end_s",
+        "pacemaker[].radius_cm",
+        "electro.hh1952.temperature_degC",
+    ] {
+        assert!(keys.contains(&k), "{k} not in {keys:?}");
+    }
+    let md = String::from_utf8_lossy(&run(&["keys", "--markdown", "grid."]).stdout).to_string();
+    let doc = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/parameters.md"),
+    )
+    .unwrap();
+    let table = md.split_once("-->\n").unwrap().1.trim_end();
+    assert!(doc.contains(table), "{table}");
+    expect_bad_input(&["keys", "nope."], "no key starts with it");
+}

@@ -166,3 +166,15 @@ pub fn scenarios<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     }
     Ok(d)
 }
+
+/// Every key of a scenario file, as `gastrosim keys --json` prints it: a list of dicts with
+/// `key`, `table`, `unit`, `default`, `in_builtins` (the built-in scenarios' own values, as
+/// `[scenario, value]` pairs), `allowed` and `meaning` (`docs/parameters.md`).
+#[pyfunction]
+pub fn keys<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+    let text = serde_json::to_string(&gastrosim::scenario::keys::describe())
+        .map_err(|e| crate::errors::RunError::new_err(e.to_string()))?;
+    let json: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| crate::errors::RunError::new_err(e.to_string()))?;
+    crate::convert::from_json(py, &json)
+}

@@ -86,3 +86,15 @@ def test_check_builds_what_a_run_builds():
     s.set("pacemaker.0.at_deg_cm", [0.0, 999.0])
     with pytest.raises(gastrosim.ScenarioError, match="outside the surface"):
         s.check()
+
+
+def test_keys_are_the_clis():
+    import json
+
+    from conftest import cli
+
+    keys = gastrosim.keys()
+    assert keys == json.loads(cli("keys", "--json").stdout)
+    p = next(k for k in keys if k["key"] == "pressure.p_kPa")
+    assert p["unit"] == "kPa" and p["default"] == "0.2"
+    assert ["inflation", "0.05"] in p["in_builtins"]

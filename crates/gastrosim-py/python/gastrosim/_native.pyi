@@ -117,6 +117,10 @@ class Simulation:
 def scenarios() -> Dict[str, str]:
     """The built-in scenarios: name -> description."""
 
+def keys() -> List[Dict[str, Any]]:
+    """Every scenario key (as `gastrosim keys --json`): key, table, unit, default,
+    in_builtins ([scenario, value] pairs), allowed, meaning."""
+
 def run(scenario: Scenario, out: Union[str, PathLike], progress: bool = False) -> Dict[str, Any]:
     """Run as `gastrosim run --out OUT` (every output file); the summary as a dict."""
 

@@ -2,10 +2,10 @@
 //! plotters' `bitmap_gif` backend.
 
 use super::colour::colormap;
-use super::draw::{blit, frame};
+use super::draw::{axis_px, blit, frame, line};
 use super::font::{ensure_font, put_text, Align};
 use super::map::{render_raster, validate_map, MapSpec};
-use super::ticks::fmt_sig;
+use super::ticks::{fmt_sig, nice_ticks, TickFmt};
 use super::{de, PlotError};
 use plotters::prelude::*;
 use std::path::Path;
@@ -91,6 +91,8 @@ fn draw_animation(
                 .get(f)
                 .ok_or_else(|| PlotError::Draw("missing frame".into()))?;
             let spec = MapSpec {
+                classes: None,
+                markers: &[],
                 title: &panel.caption,
                 unit: "",
                 n1,
@@ -138,7 +140,27 @@ fn draw_animation(
                     strip[o..o + 3].copy_from_slice(&[c.0, c.1, c.2]);
                 }
             }
-            blit(&root, (x0, 60 + ph as i32 + 28), (sw, sh), strip)?;
+            let sy = 60 + ph as i32 + 28;
+            blit(&root, (x0, sy), (sw, sh), strip)?;
+            // Its ticks.
+            let (lo, hi) = panel.range;
+            if hi > lo {
+                let (ticks, step) = nice_ticks(lo, hi, 4);
+                let fmt = TickFmt::new(step, lo.abs().max(hi.abs()));
+                for v in ticks {
+                    let px = axis_px(x0, sw, (v - lo) / (hi - lo));
+                    line(&root, (px, sy + sh as i32), (px, sy + sh as i32 + 4), BLACK)?;
+                    put_text(
+                        &root,
+                        &fmt.fmt(v),
+                        (px, sy + sh as i32 + 14),
+                        11,
+                        BLACK,
+                        Align::Center,
+                        false,
+                    )?;
+                }
+            }
         }
         put_text(
             &root,

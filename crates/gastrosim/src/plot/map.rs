@@ -89,6 +89,46 @@ pub struct MapSpec<'a> {
     /// Optional `n1*n2` per-node flags (e.g. "wrinkled"), drawn as diagonal
     /// hatching over the colour in the half-cell around each flagged node.
     pub mask: Option<&'a [bool]>,
+    /// A field of classes (a flag: 0 and 1): the names of classes 0, 1, …; each node's
+    /// cell is drawn in its class's colour (no interpolation) and the colour bar becomes a
+    /// legend of the classes. Values are rounded to the nearest class.
+    pub classes: Option<&'a [&'a str]>,
+    /// Points to mark on the map (pacemakers, probes), drawn over the colours with their
+    /// labels.
+    pub markers: &'a [Marker],
+}
+
+/// A point marked on a map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Marker {
+    /// Around coordinate (as `s1`).
+    pub s1: f64,
+    /// Along coordinate (as `s2`).
+    pub s2: f64,
+    /// Label written next to it.
+    pub label: String,
+    /// A pacemaker (a red ring) or a probe (a white dot).
+    pub pacemaker: bool,
+}
+
+/// The colours of classes 0, 1, … of a map of classes (light grey, then strong colours).
+pub(crate) fn class_colour(c: usize) -> (u8, u8, u8) {
+    const C: [(u8, u8, u8); 4] = [
+        (225, 225, 225),
+        (230, 120, 20),
+        (40, 110, 180),
+        (60, 160, 60),
+    ];
+    C[c % C.len()]
+}
+
+/// The class of value `v` among `n` classes (rounded, clamped).
+fn class_of(v: f64, n: usize) -> usize {
+    if v.is_finite() {
+        (v.round().max(0.0) as usize).min(n.saturating_sub(1))
+    } else {
+        0
+    }
 }
 
 /// Validated map geometry.
@@ -290,11 +330,14 @@ pub(crate) fn render_raster(
     let mut buf = vec![0u8; w * h * 3];
     for (py, r) in rows.iter().enumerate() {
         for (px, c) in cols.iter().enumerate() {
-            let mut col = match sample(g, *c, *r) {
-                None => NAN_RGB,
-                Some(v) => colormap((v - lo) / (hi - lo)),
-            };
             let kn = k(c, r);
+            let mut col = match (spec.classes, sample(g, *c, *r)) {
+                (Some(names), _) if spec.values[kn].is_finite() => {
+                    class_colour(class_of(spec.values[kn], names.len()))
+                }
+                (_, None) | (Some(_), _) => NAN_RGB,
+                (None, Some(v)) => colormap((v - lo) / (hi - lo)),
+            };
             if let Some(mask) = spec.mask {
                 if mask[kn] && on_hatch(ox + px as i32, oy + py as i32) {
                     col = hatch_colour(col);
@@ -395,6 +438,28 @@ fn swatch_label<DB: DrawingBackend>(
     put_text(root, label, (x + 22, y + 8), 12, BLACK, Align::Left, false)
 }
 
+/// The relative variation below which a field is drawn as flat.
+const FLAT: f64 = 1e-3;
+
+/// The colour range of `spec` with finite data range `data`, and whether the data are
+/// flat: data that vary by less than 0.1 % of their size are drawn on a fixed range of ±1 %
+/// around their mean (autoscaling would stretch rounding noise over the whole map, with
+/// ticks that all print the same number).
+fn colour_range(spec: &MapSpec, data: Option<(f64, f64)>) -> ((f64, f64), bool) {
+    let flat = match (spec.range, spec.classes, data) {
+        (None, None, Some((a, b))) => b - a <= FLAT * a.abs().max(b.abs()),
+        _ => false,
+    };
+    match data {
+        Some((a, b)) if flat => {
+            let mid = 0.5 * (a + b);
+            let d = if mid == 0.0 { 1.0 } else { 0.01 * mid.abs() };
+            ((mid - d, mid + d), true)
+        }
+        _ => (widen_range(spec.range, data), false),
+    }
+}
+
 /// Write a surface map of `spec` as a 1000×800 PNG to `path` (which must end
 /// in `.png` and whose directory must exist).
 ///
@@ -415,14 +480,14 @@ pub fn write_map_png(path: &Path, spec: &MapSpec) -> Result<(), PlotError> {
 
     let data_mm = finite_min_max(spec.values);
     let n_bad = spec.values.iter().filter(|v| !v.is_finite()).count();
-    let (lo, hi) = widen_range(spec.range, data_mm);
+    let ((lo, hi), flat) = colour_range(spec, data_mm);
     let clipped = match (spec.range, data_mm) {
         (Some(_), Some((a, b))) => a < lo || b > hi,
         _ => false,
     };
 
     super::write_atomically(path, |tmp| {
-        draw_map(tmp, spec, &g, n_bad, data_mm, (lo, hi), clipped)
+        draw_map(tmp, spec, &g, n_bad, data_mm, (lo, hi), (clipped, flat))
     })
 }
 
@@ -434,7 +499,7 @@ fn draw_map(
     n_bad: usize,
     data_mm: Option<(f64, f64)>,
     (lo, hi): (f64, f64),
-    clipped: bool,
+    (clipped, flat): (bool, bool),
 ) -> Result<(), PlotError> {
     let root = BitMapBackend::new(path, MAP_SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(de)?;
@@ -450,6 +515,9 @@ fn draw_map(
     }
     if n_bad > 0 {
         summary += &format!("   ·   {n_bad} non-finite (grey)");
+    }
+    if flat {
+        summary += "   ·   flat (varies by < 0.1 %): colours over ±1 % of the mean";
     }
     if clipped {
         summary += &format!(
@@ -542,12 +610,67 @@ fn draw_map(
         }
     }
 
-    // ---- colour bar
-    colour_bar(&root, (lo, hi), spec.title, spec.unit, (t, b, h))?;
+    // ---- markers: pacemakers (red rings) and probes (white dots), with their labels
+    let spots = spec.markers.iter().flat_map(|m| {
+        // A marker on the seam is drawn at both edges, as the seam's colours are.
+        let u = (m.s1 - x0).rem_euclid(span) / span;
+        let on_seam = !(1e-9..=1.0 - 1e-9).contains(&u);
+        let at: Vec<f64> = if on_seam { vec![0.0, 1.0] } else { vec![u] };
+        at.into_iter().map(move |u| (m, u))
+    });
+    for (m, u) in spots {
+        let px = axis_px(l, w, u);
+        let py = ypx(m.s2).clamp(t, b - 1);
+        if m.pacemaker {
+            let red = RGBColor(220, 30, 30);
+            root.draw(&Circle::new((px, py), 9, WHITE.stroke_width(4)))
+                .map_err(de)?;
+            root.draw(&Circle::new((px, py), 9, red.stroke_width(2)))
+                .map_err(de)?;
+        } else {
+            root.draw(&Circle::new((px, py), 5, WHITE.filled()))
+                .map_err(de)?;
+            root.draw(&Circle::new((px, py), 5, BLACK.stroke_width(1)))
+                .map_err(de)?;
+        }
+        // The label above the marker (clear of the region names, which sit on the
+        // regions' centroids), inside the map.
+        let half_w = (text_width(&m.label, 12) / 2.0).ceil() as i32 + 3;
+        let lx = (px + 6 + half_w).min(r - half_w - 2).max(l + half_w + 1);
+        let ly = (py - 20).max(t + 9);
+        root.draw(&Rectangle::new(
+            [(lx - half_w, ly - 8), (lx + half_w, ly + 8)],
+            WHITE.mix(0.9).filled(),
+        ))
+        .map_err(de)?;
+        put_text(&root, &m.label, (lx, ly), 12, BLACK, Align::Center, false)?;
+    }
+
+    // ---- colour bar (a legend of the classes for a map of classes)
     let bx0 = BAR_LEFT;
+    let mut ly = b + 14;
+    match spec.classes {
+        None => colour_bar(&root, (lo, hi), spec.title, spec.unit, (t, b, h))?,
+        Some(names) => {
+            for (c, name) in names.iter().enumerate() {
+                let n = spec
+                    .values
+                    .iter()
+                    .filter(|v| v.is_finite() && class_of(**v, names.len()) == c)
+                    .count();
+                let y = t + 24 * c as i32;
+                root.draw(&Rectangle::new(
+                    [(bx0, y), (bx0 + 16, y + 16)],
+                    rgb(class_colour(c)).filled(),
+                ))
+                .map_err(de)?;
+                swatch_label(&root, (bx0, y), &format!("{name} ({n} nodes)"))?;
+            }
+            ly = t + 24 * names.len() as i32 + 10;
+        }
+    }
 
     // ---- legend swatches below the colour bar
-    let mut ly = b + 14;
     if n_bad > 0 {
         root.draw(&Rectangle::new(
             [(bx0, ly), (bx0 + 16, ly + 16)],
@@ -641,6 +764,8 @@ mod tests {
     impl Synthetic {
         fn spec(&self) -> MapSpec<'_> {
             MapSpec {
+                classes: None,
+                markers: &[],
                 title: "Synthetic field cos(angle) * along",
                 unit: "mN/cm",
                 n1: self.n1,
@@ -669,24 +794,75 @@ mod tests {
 
     /// Raster of a field on a bare 24 x 10 grid (s1 = 0, 15, ..., 345 deg).
     fn raster_of(values: &[f64], s2: &[f64], range: (f64, f64), (w, h): (usize, usize)) -> Vec<u8> {
-        let (n1, n2) = (24, s2.len());
+        let n1 = 24;
         let s1: Vec<f64> = (0..n1).map(|i| 15.0 * i as f64).collect();
-        let spec = MapSpec {
+        let spec = bare(values, &s1, s2);
+        let g = validate_map(&spec).unwrap();
+        render_raster(&g, &spec, range, (w, h), (0, 0))
+    }
+
+    /// A map of `values` on the grid `s1` × `s2`, with nothing else.
+    fn bare<'a>(values: &'a [f64], s1: &'a [f64], s2: &'a [f64]) -> MapSpec<'a> {
+        MapSpec {
+            classes: None,
+            markers: &[],
             title: "t",
-            unit: "",
-            n1,
-            n2,
+            unit: "1",
+            n1: s1.len(),
+            n2: s2.len(),
             values,
-            s1: &s1,
+            s1,
             s1_label: "",
             s2,
             s2_label: "",
             regions: None,
             range: None,
             mask: None,
+        }
+    }
+
+    /// A field that varies by 0.01 mV at −84 mV is flat: ±1 % around its mean, not its own
+    /// min..max; one that varies by 1 % is not; a user range is kept.
+    #[test]
+    fn flat_data_get_a_fixed_range() {
+        let s1: Vec<f64> = (0..4).map(|i| 90.0 * i as f64).collect();
+        let s2 = [0.0, 1.0];
+        let values = [-84.0, -84.01, -84.0, -84.0, -84.0, -84.0, -84.0, -84.0];
+        let mut spec = bare(&values, &s1, &s2);
+        let ((lo, hi), flat) = colour_range(&spec, finite_min_max(&values));
+        assert!(flat);
+        assert!((lo + 84.005 + 0.84005).abs() < 1e-9 && (hi + 84.005 - 0.84005).abs() < 1e-9);
+        let ((lo, hi), flat) = colour_range(&spec, Some((-84.0, -83.0)));
+        assert!(!flat && lo == -84.0 && hi == -83.0);
+        spec.range = Some((-90.0, -80.0));
+        assert_eq!(
+            colour_range(&spec, finite_min_max(&values)),
+            ((-90.0, -80.0), false)
+        );
+    }
+
+    /// A map of classes has exactly its classes' colours, nearest-node (no blend).
+    #[test]
+    fn a_map_of_classes_has_only_the_class_colours() {
+        let (n1, s2) = (24, [0.0, 1.0, 2.0, 3.0]);
+        let s1: Vec<f64> = (0..n1).map(|i| 15.0 * i as f64).collect();
+        let values: Vec<f64> = (0..n1 * s2.len()).map(|k| ((k / 5) % 2) as f64).collect();
+        let names = ["taut", "wrinkled"];
+        let spec = MapSpec {
+            classes: Some(&names),
+            ..bare(&values, &s1, &s2)
         };
         let g = validate_map(&spec).unwrap();
-        render_raster(&g, &spec, range, (w, h), (0, 0))
+        let (w, h) = (96, 40);
+        let raster = render_raster(&g, &spec, (0.0, 1.0), (w, h), (0, 0));
+        let mut seen = std::collections::BTreeSet::new();
+        for y in 0..h {
+            for x in 0..w {
+                seen.insert(pixel(&raster, w, x, y));
+            }
+        }
+        let want: std::collections::BTreeSet<_> = [class_colour(0), class_colour(1)].into();
+        assert_eq!(seen, want);
     }
 
     fn pixel(raster: &[u8], w: usize, x: usize, y: usize) -> (u8, u8, u8) {
@@ -760,6 +936,8 @@ mod tests {
         let short = &syn.values[..syn.values.len() - 1];
         refused(
             MapSpec {
+                classes: None,
+                markers: &[],
                 values: short,
                 ..syn.spec()
             },
@@ -767,6 +945,8 @@ mod tests {
         );
         refused(
             MapSpec {
+                classes: None,
+                markers: &[],
                 s1: &syn.s1[..11],
                 ..syn.spec()
             },
@@ -774,6 +954,8 @@ mod tests {
         );
         refused(
             MapSpec {
+                classes: None,
+                markers: &[],
                 n1: 2,
                 ..syn.spec()
             },
@@ -781,6 +963,8 @@ mod tests {
         );
         refused(
             MapSpec {
+                classes: None,
+                markers: &[],
                 n2: 1,
                 ..syn.spec()
             },
@@ -788,6 +972,8 @@ mod tests {
         );
         refused(
             MapSpec {
+                classes: None,
+                markers: &[],
                 mask: Some(&syn.mask[1..]),
                 ..syn.spec()
             },
@@ -796,6 +982,8 @@ mod tests {
         let ids = Some((&syn.ids[1..], &syn.names[..]));
         refused(
             MapSpec {
+                classes: None,
+                markers: &[],
                 regions: ids,
                 ..syn.spec()
             },
@@ -803,6 +991,8 @@ mod tests {
         );
         refused(
             MapSpec {
+                classes: None,
+                markers: &[],
                 range: Some((2.0, 1.0)),
                 ..syn.spec()
             },
@@ -812,6 +1002,8 @@ mod tests {
         s1.swap(3, 4);
         refused(
             MapSpec {
+                classes: None,
+                markers: &[],
                 s1: &s1,
                 ..syn.spec()
             },
@@ -857,6 +1049,8 @@ mod tests {
         write_map_png(
             &path,
             &MapSpec {
+                classes: None,
+                markers: &[],
                 values: &all_nan,
                 ..syn.spec()
             },
@@ -869,6 +1063,8 @@ mod tests {
         write_map_png(
             &path,
             &MapSpec {
+                classes: None,
+                markers: &[],
                 values: &constant,
                 s2: &s2rev,
                 regions: None,
@@ -881,6 +1077,8 @@ mod tests {
         write_map_png(
             &path,
             &MapSpec {
+                classes: None,
+                markers: &[],
                 range: Some((0.0, 0.0)),
                 ..syn.spec()
             },

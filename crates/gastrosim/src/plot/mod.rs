@@ -27,7 +27,7 @@ pub mod view3d;
 
 pub use animation::{write_animation_gif, AnimPanel};
 pub use colour::colormap;
-pub use map::{write_map_png, MapSpec};
+pub use map::{write_map_png, MapSpec, Marker};
 pub use traces::{write_traces_png, PanelSpec, Series};
 pub use view3d::{write_view3d_png, View3dSpec};
 

@@ -39,6 +39,17 @@ fn finite_pairs(s: &Series) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Whether every panel shows the same series (the probes of a run): then they share one
+/// legend, in the first panel, instead of repeating it in each.
+fn shared_legend(panels: &[PanelSpec]) -> bool {
+    panels.iter().all(|p| {
+        p.series
+            .iter()
+            .map(|s| s.label)
+            .eq(panels[0].series.iter().map(|s| s.label))
+    })
+}
+
 const TRACE_HEAD: i32 = 50;
 const TRACE_PANEL: i32 = 240;
 const TRACE_FOOT: i32 = 60;
@@ -49,7 +60,8 @@ const TRACE_LEFT: i32 = 104;
 ///
 /// Every panel gets its own y range (finite data, padded by 5 %), a light
 /// grid, its `y_label` and a legend of its labelled series (in the corner
-/// of the panel that hides the fewest data points, upper right first);
+/// of the panel that hides the fewest data points, upper right first; when
+/// every panel shows the same series, only the first panel has the legend);
 /// only the bottom panel carries the x tick labels and `x_label`.
 /// Series colours cycle through the 10-colour "tab10" palette. Non-finite
 /// samples break a line; a panel without finite data is drawn empty with
@@ -149,6 +161,7 @@ fn draw_traces(
 
     let grid_colour = RGBColor(228, 228, 228);
     let (left, right) = (TRACE_LEFT, width as i32 - 36);
+    let shared_legend = shared_legend(panels);
     for (p, panel) in panels.iter().enumerate() {
         let last = p + 1 == n;
         let ptop = TRACE_HEAD + p as i32 * TRACE_PANEL + 8;
@@ -277,7 +290,7 @@ fn draw_traces(
                 (label, rgb(PALETTE[s % PALETTE.len()]))
             })
             .collect();
-        if !entries.is_empty() {
+        if !entries.is_empty() && (p == 0 || !shared_legend) {
             let lw = entries
                 .iter()
                 .map(|(l, _)| text_width(l, 14))
@@ -328,6 +341,24 @@ fn draw_traces(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn panels_of_the_same_series_share_one_legend() {
+        let (t, y) = ([0.0, 1.0], [0.0, 1.0]);
+        let s = |label| Series {
+            label,
+            t: &t,
+            y: &y,
+        };
+        let p = |labels: &[&'static str]| PanelSpec {
+            y_label: "y",
+            series: labels.iter().map(|l| s(l)).collect(),
+        };
+        assert!(shared_legend(&[p(&["a", "b"]), p(&["a", "b"])]));
+        assert!(!shared_legend(&[p(&["a", "b"]), p(&["a"])]));
+        assert!(!shared_legend(&[p(&["a", "b"]), p(&["b", "a"])]));
+    }
+
     use super::*;
     use crate::plot::test_util::{out_dir, png_size};
 

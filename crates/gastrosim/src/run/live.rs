@@ -290,7 +290,8 @@ impl Live {
                     measure(&resolved, eg, &ex, obs)?
                 };
                 if let (Some((dir, _)), None) = (&out, from) {
-                    write_inflated(dir, &resolved.output, &surf, &inflated)?;
+                    let markers = super::phases::map_markers(&resolved, &surf)?;
+                    write_inflated(dir, &resolved.output, &surf, &inflated, &markers)?;
                 }
                 let em = couple(&resolved, &surf, inflated)?;
                 (
@@ -623,7 +624,15 @@ impl Live {
                 FrameWriter::new(dir, self.surface.clone()).write_frame(m, m.time())?;
             }
             if sound && o.maps {
-                crate::writers::write_maps(&dir.join("maps"), &self.surface, &m.fields())?;
+                let when = crate::writers::at_time(units::to_seconds(m.time()));
+                let markers = super::phases::map_markers(&self.scenario, &self.surface)?;
+                crate::writers::write_maps(
+                    &dir.join("maps"),
+                    &self.surface,
+                    &m.fields(),
+                    &when,
+                    &markers,
+                )?;
             }
         });
         if !self.probe_nodes.is_empty() {

@@ -160,6 +160,55 @@ fn grid_note(g: crate::grid::Grid, volume: f64) -> String {
     )
 }
 
+/// The pacemakers (their centres, by layer) and the probes of `scn` on `surf`, to mark on the
+/// maps.
+pub(super) fn map_markers(
+    scn: &Scenario,
+    surf: &ReferenceSurface,
+) -> Result<Vec<crate::writers::Marker>, RunError> {
+    #[cfg(feature = "plots")]
+    {
+        let at = |k: usize, label: String, pacemaker: bool| {
+            let (i, j) = surf.grid.ij(k);
+            crate::writers::Marker {
+                s1: surf.s1_deg[i],
+                s2: surf.s2_cm[j],
+                label,
+                pacemaker,
+            }
+        };
+        // Pacemakers at one centre are one marker naming their layers.
+        let mut centres: Vec<(usize, Vec<String>)> = Vec::new();
+        for (k, p) in scn.pacemakers.iter().enumerate() {
+            let centre = p.at.resolve(surf, &format!("pacemaker[{k}]"))?;
+            match centres.iter_mut().find(|(c, _)| *c == centre) {
+                Some((_, layers)) => layers.push(p.layer.to_string()),
+                None => centres.push((centre, vec![p.layer.to_string()])),
+            }
+        }
+        let mut m: Vec<_> = centres
+            .into_iter()
+            .map(|(c, layers)| {
+                let what = if layers.len() > 1 {
+                    "pacemakers"
+                } else {
+                    "pacemaker"
+                };
+                at(c, format!("{what} ({})", layers.join(", ")), true)
+            })
+            .collect();
+        for (name, node) in scn.probe_nodes(surf)? {
+            m.push(at(node, name, false));
+        }
+        Ok(m)
+    }
+    #[cfg(not(feature = "plots"))]
+    {
+        let _ = (scn, surf);
+        Ok(Vec::new())
+    }
+}
+
 /// The writers of a run's main loop into `out`, as `[output]` asks: the probe traces, the VTK
 /// frames and the maps of every run; a coupled run's also `regions_time.csv`, the envelope
 /// over the run (`envelope`, recorded between the two on the loop), the probe traces figure,
@@ -215,7 +264,8 @@ pub(super) fn attach_writers<'a, M: Model + 'a>(
             );
         }
     }
-    let maps = MapsWriter::new(out, surf.clone(), o.maps);
+    let markers = map_markers(scn, surf).unwrap_or_default();
+    let maps = MapsWriter::new(out, surf.clone(), o.maps).with_markers(markers);
     let maps = if coupled && o.figures {
         maps.with_fig2(&["phi_l", "phi_c"])
     } else {
@@ -791,9 +841,16 @@ pub(super) fn write_inflated(
     o: &crate::scenario::OutputSpec,
     surf: &ReferenceSurface,
     inflated: &Inflated,
+    markers: &[crate::writers::Marker],
 ) -> Result<(), OutputError> {
     if o.maps {
-        write_maps(&out.join("maps").join("inflated"), surf, &inflated.fields)?;
+        write_maps(
+            &out.join("maps").join("inflated"),
+            surf,
+            &inflated.fields,
+            "inflated (the start of the coupled phase)",
+            markers,
+        )?;
     }
     #[cfg(feature = "plots")]
     if o.figures {
@@ -812,10 +869,13 @@ pub(super) fn traces_figure(out: &Path) -> crate::writers::TracesFigure {
             ("φ_c (mV)", "phi_c"),
             ("φ_l (mV)", "phi_l"),
             ("[Ca²⁺]_c (µM)", "ca_c"),
+            ("[Ca²⁺]_l (µM)", "ca_l"),
             ("T^a_c (mN/cm)", "Ta_c"),
             ("T^a_l (mN/cm)", "Ta_l"),
             ("λ_c (1)", "lambda_c"),
+            ("λ_l (1)", "lambda_l"),
             ("T_c (mN/cm)", "T_c"),
+            ("T_l (mN/cm)", "T_l"),
         ],
     }
 }
@@ -911,7 +971,8 @@ pub(super) fn run_electromechanical(
         resolution_advice(&resolved, eg, &ex, obs)?
     };
     if !resumed {
-        if let Err(e) = write_inflated(out, o, &surf, &inflated) {
+        let markers = map_markers(&resolved, &surf)?;
+        if let Err(e) = write_inflated(out, o, &surf, &inflated, &markers) {
             return Err(c.fail(g, e.to_string(), Some(Box::new(e))));
         }
     }
@@ -982,4 +1043,28 @@ pub(super) fn run_electromechanical(
         outcome,
         Sections::of(Some(electro), Some(coupling)),
     )
+}
+
+#[cfg(all(test, feature = "plots"))]
+mod tests {
+    use super::*;
+
+    /// The maps mark the two pacemakers of `waves` (one centre) once, naming both layers,
+    /// and each probe at its node.
+    #[test]
+    fn the_maps_mark_the_pacemakers_and_the_probes() {
+        let scn = Scenario::builtin("waves", &[]).unwrap().resolved().unwrap();
+        let surf = scn.reference_surface().unwrap();
+        let m = map_markers(&scn, &surf).unwrap();
+        let pacemakers: Vec<_> = m.iter().filter(|m| m.pacemaker).collect();
+        assert_eq!(pacemakers.len(), 1, "{m:?}");
+        assert_eq!(pacemakers[0].label, "pacemakers (circular, longitudinal)");
+        let probes = scn.probe_nodes(&surf).unwrap();
+        assert_eq!(m.len(), 1 + probes.len());
+        for ((name, node), mark) in probes.iter().zip(m.iter().skip(1)) {
+            let (i, j) = surf.grid.ij(*node);
+            assert_eq!(&mark.label, name);
+            assert_eq!((mark.s1, mark.s2), (surf.s1_deg[i], surf.s2_cm[j]));
+        }
+    }
 }

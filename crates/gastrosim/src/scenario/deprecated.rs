@@ -14,6 +14,12 @@ pub const SCENARIO_RENAMES: &[Rename] = &[
     ("active", "ca_min_um", "ca_min_uM"),
     ("active", "ca_max_um", "ca_max_uM"),
     ("electro", "activation_rise_mv", "activation_rise_mV"),
+    // Missed by the 0.2 renames (found by the key registry's test, 0.4).
+    (
+        "electro",
+        "activation_threshold_mv",
+        "activation_threshold_mV",
+    ),
     ("electro.hh1952", "temperature_c", "temperature_degC"),
     (
         "pacemaker[]",

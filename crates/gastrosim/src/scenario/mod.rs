@@ -11,6 +11,7 @@
 //! | `build.rs` | the physics objects (surface, membrane, cell, tissue, probes), in internal units |
 //! | `error.rs` | [`ScenarioError`], naming the key, the value and what is allowed |
 //! | `builtins.rs` | the built-in scenarios |
+//! | [`keys`], `key_table.rs` | every key described (unit, default, allowed, meaning): `gastrosim keys`, the tables of `docs/parameters.md` |
 //! | `cell.rs` | the single-cell experiment of `gastrosim cell` |
 //!
 //! **One policy for parameters.** Every table is deserialized into exactly one struct. A
@@ -30,6 +31,8 @@ mod deprecated;
 mod error;
 #[cfg(test)]
 mod fuzz;
+mod key_table;
+pub mod keys;
 mod overrides;
 mod parse;
 pub mod ranges;

@@ -251,7 +251,7 @@ impl Scenario {
             ));
         }
         if let Some(t) = e.activation_threshold_mv {
-            finite("electro.activation_threshold_mv", t)?;
+            finite("electro.activation_threshold_mV", t)?;
         }
         finite_gt("electro.activation_rise_mV", e.activation_rise_mv, 0.0)?;
         for (name, l) in [("circular", &e.circular), ("longitudinal", &e.longitudinal)] {

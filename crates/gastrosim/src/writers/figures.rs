@@ -68,7 +68,7 @@ pub fn field_figures(
     let pm = dir.join(format!("{stem}_map.png"));
     write_map_png(
         &pm,
-        &super::maps::envelope_spec(surf, title, f, range, None),
+        &super::maps::envelope_spec(surf, title, f, range, None, &[]),
     )
     .map_err(err(&pm))
 }

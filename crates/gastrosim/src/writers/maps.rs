@@ -9,13 +9,22 @@ use crate::units;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+/// A pacemaker or a probe marked on the maps.
+#[cfg(feature = "plots")]
+pub use crate::plot::Marker;
+/// Without the `plots` feature no map is drawn, and a marker is nothing.
+#[cfg(not(feature = "plots"))]
+pub type Marker = ();
+
 /// Write one PNG map per field on the open surface envelope into `dir` (`<field>.png`),
-/// with region boundaries and names; the force maps hatch the wrinkled nodes. Without the
-/// `plots` feature nothing is drawn.
+/// with region boundaries and names, titled with `when` (`t = 0.800 s`, `inflated`); the
+/// force maps hatch the wrinkled nodes. Without the `plots` feature nothing is drawn.
 pub fn write_maps(
     dir: &Path,
     surf: &ReferenceSurface,
     fields: &[Field],
+    when: &str,
+    markers: &[Marker],
 ) -> Result<(), OutputError> {
     #[cfg(feature = "plots")]
     {
@@ -32,16 +41,25 @@ pub fn write_maps(
                 }
                 _ => None,
             };
-            let title = format!("{} [{}]", f.title, f.name);
-            let spec = envelope_spec(surf, &title, f, None, mask);
+            let title = format!("{} [{}], {when}", f.title, f.name);
+            let spec = envelope_spec(surf, &title, f, None, mask, markers);
             crate::plot::write_map_png(&path, &spec)
                 .map_err(|source| OutputError::Plot { path, source })?;
         }
     }
     #[cfg(not(feature = "plots"))]
-    let _ = (dir, surf, fields);
+    let _ = (dir, surf, fields, when, markers);
     Ok(())
 }
+
+/// `t = 0.800 s`: the time of a map, as its title gives it.
+pub fn at_time(t_s: f64) -> String {
+    format!("t = {t_s:.3} s")
+}
+
+/// The fields that are flags, drawn as classes, with the names of their values 0, 1.
+#[cfg(feature = "plots")]
+const FLAGS: &[(&str, &[&str])] = &[("wrinkled", &["taut (0)", "wrinkled (1)"])];
 
 /// The open-surface envelope map of field `f` on `surf`, with its regions.
 #[cfg(feature = "plots")]
@@ -51,8 +69,13 @@ pub(crate) fn envelope_spec<'a>(
     f: &'a Field,
     range: Option<(f64, f64)>,
     mask: Option<&'a [bool]>,
+    markers: &'a [Marker],
 ) -> crate::plot::MapSpec<'a> {
     crate::plot::MapSpec {
+        classes: FLAGS
+            .iter()
+            .find(|(name, _)| *name == f.name)
+            .map(|(_, classes)| *classes),
         title,
         unit: f.unit,
         n1: surf.grid.n1,
@@ -65,6 +88,7 @@ pub(crate) fn envelope_spec<'a>(
         regions: Some((&surf.region, &surf.region_names)),
         range,
         mask,
+        markers,
     }
 }
 
@@ -76,6 +100,7 @@ pub struct MapsWriter {
     surface: Arc<ReferenceSurface>,
     final_maps: bool,
     fig2: &'static [&'static str],
+    markers: Vec<Marker>,
 }
 
 impl MapsWriter {
@@ -86,7 +111,14 @@ impl MapsWriter {
             surface,
             final_maps,
             fig2: &[],
+            markers: Vec::new(),
         }
+    }
+
+    /// Mark these pacemakers and probes on the maps.
+    pub fn with_markers(mut self, markers: Vec<Marker>) -> Self {
+        self.markers = markers;
+        self
     }
 
     /// Also draw the Fig. 2 analogues of these fields at the listed times.
@@ -98,7 +130,7 @@ impl MapsWriter {
     fn at_time<M: Model>(&self, model: &M, t_s: f64) -> Result<(), OutputError> {
         let dir = self.out.join("maps").join(format!("t_{t_s:.3}s"));
         let fields = model.fields();
-        write_maps(&dir, &self.surface, &fields)?;
+        write_maps(&dir, &self.surface, &fields, &at_time(t_s), &self.markers)?;
         #[cfg(feature = "plots")]
         for name in self.fig2 {
             if let Some(f) = fields.iter().find(|f| f.name == *name) {
@@ -128,7 +160,14 @@ impl<M: Model> Callback<M> for MapsWriter {
     }
     fn finalize(&mut self, model: &mut M, _clock: &Clock, end: &End) -> Done {
         if end.sound() && self.final_maps {
-            write_maps(&self.out.join("maps"), &self.surface, &model.fields())?;
+            let t_s = units::to_seconds(model.time());
+            write_maps(
+                &self.out.join("maps"),
+                &self.surface,
+                &model.fields(),
+                &at_time(t_s),
+                &self.markers,
+            )?;
         }
         Ok(())
     }

@@ -22,7 +22,7 @@ mod regions;
 mod figures;
 
 pub use frames::FrameWriter;
-pub use maps::{write_maps, MapsWriter};
+pub use maps::{at_time, write_maps, MapsWriter, Marker};
 pub use probes::{ProbeRecorder, ProbeTable, ProbeWriter, TracesFigure};
 pub use regions::{EnvelopeRecorder, RegionsWriter};
 

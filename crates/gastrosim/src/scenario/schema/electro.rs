@@ -121,7 +121,10 @@ pub struct ElectroSpec {
     /// spacing in a millisecond.
     pub feedback_interval_ms: f64,
     /// Activation threshold (mV, absolute); default: rest + `activation_rise_mV`.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(
+        rename = "activation_threshold_mV",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub activation_threshold_mv: Option<f64>,
     /// Rise above rest that marks activation when no threshold is given (mV; for the
     /// dimensionless Nagumo model, 0.5 × this value in units of u … see docs).

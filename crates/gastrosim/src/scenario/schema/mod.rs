@@ -323,7 +323,7 @@ impl Default for OutputSpec {
             probe_every_ms: 1.0,
             peaks_every_ms: 1.0,
             figures: true,
-            animation_every_s: 0.04,
+            animation_every_s: 0.1,
             checkpoint: true,
             checkpoint_every_s: 1.0,
         }
