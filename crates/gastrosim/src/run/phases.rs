@@ -186,19 +186,28 @@ pub(super) fn map_markers(
                 None => centres.push((centre, vec![p.layer.to_string()])),
             }
         }
+        // A probe on a pacemaker's centre is named in the pacemaker's label (two labels on
+        // one spot would hide each other).
+        let probes = scn.probe_nodes(surf)?;
         let mut m: Vec<_> = centres
-            .into_iter()
+            .iter()
             .map(|(c, layers)| {
                 let what = if layers.len() > 1 {
                     "pacemakers"
                 } else {
                     "pacemaker"
                 };
-                at(c, format!("{what} ({})", layers.join(", ")), true)
+                let mut label = format!("{what} ({})", layers.join(", "));
+                for (name, _) in probes.iter().filter(|(_, node)| node == c) {
+                    label.push_str(&format!(", probe {name}"));
+                }
+                at(*c, label, true)
             })
             .collect();
-        for (name, node) in scn.probe_nodes(surf)? {
-            m.push(at(node, name, false));
+        for (name, node) in probes {
+            if !centres.iter().any(|(c, _)| *c == node) {
+                m.push(at(node, name, false));
+            }
         }
         Ok(m)
     }
@@ -1049,8 +1058,8 @@ pub(super) fn run_electromechanical(
 mod tests {
     use super::*;
 
-    /// The maps mark the two pacemakers of `waves` (one centre) once, naming both layers,
-    /// and each probe at its node.
+    /// The maps mark the two pacemakers of `waves` (one centre) once, naming both layers and
+    /// the probe on that centre, and each other probe at its node.
     #[test]
     fn the_maps_mark_the_pacemakers_and_the_probes() {
         let scn = Scenario::builtin("waves", &[]).unwrap().resolved().unwrap();
@@ -1058,8 +1067,16 @@ mod tests {
         let m = map_markers(&scn, &surf).unwrap();
         let pacemakers: Vec<_> = m.iter().filter(|m| m.pacemaker).collect();
         assert_eq!(pacemakers.len(), 1, "{m:?}");
-        assert_eq!(pacemakers[0].label, "pacemakers (circular, longitudinal)");
-        let probes = scn.probe_nodes(&surf).unwrap();
+        assert_eq!(
+            pacemakers[0].label,
+            "pacemakers (circular, longitudinal), probe pacemaker"
+        );
+        let probes: Vec<_> = scn
+            .probe_nodes(&surf)
+            .unwrap()
+            .into_iter()
+            .filter(|(name, _)| name != "pacemaker")
+            .collect();
         assert_eq!(m.len(), 1 + probes.len());
         for ((name, node), mark) in probes.iter().zip(m.iter().skip(1)) {
             let (i, j) = surf.grid.ij(*node);
