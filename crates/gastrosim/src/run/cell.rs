@@ -33,6 +33,8 @@ impl Callback<SingleCell> for TraceRecorder {
 pub fn run_cell(spec: &CellScenario, out: &Path) -> Result<Trace, RunError> {
     prepare_output_dir(out)?;
     let cell = spec.cell()?;
+    #[cfg(not(feature = "plots"))]
+    let _ = cell;
     let (trace, failure) = simulate_cell(spec)?;
     write_atomic(&out.join("cell.toml"), spec.to_toml().as_bytes())?;
     write_atomic(&out.join("cell.csv"), trace.to_csv().as_bytes())?;

@@ -37,8 +37,9 @@ pub const CELL_RENAMES: &[Rename] = &[
     ("stimulus", "start", "start_ms"),
 ];
 
-/// The release after which the old names are refused.
-const LAST_RELEASE_READING_OLD_NAMES: &str = "0.2";
+/// This release, which still reads the old names (they were to be read up to 0.2; no
+/// release has refused them yet, and the message says so rather than name a past release).
+const THIS_RELEASE: &str = env!("CARGO_PKG_VERSION");
 
 /// One old name that was read under its new name.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -53,7 +54,7 @@ impl std::fmt::Display for Deprecation {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "`{}` is the old name of `{}`: read as it (rename it; old names are read up to release {LAST_RELEASE_READING_OLD_NAMES})",
+            "`{}` is the old name of `{}`: read as it (rename it: release {THIS_RELEASE} still reads the old names, a later release will refuse them)",
             self.old, self.new
         )
     }
