@@ -209,6 +209,27 @@ pub struct RunFacts {
     pub node_steps_per_s: f64,
 }
 
+impl RunFacts {
+    /// The facts of a run of scenario `scenario` on `grid` started at `start`, now (no node
+    /// updates counted yet: set `node_steps_per_s` for a loop that ran).
+    pub fn now(
+        status: Status,
+        reason: Option<String>,
+        scenario: &str,
+        grid: crate::grid::Grid,
+        start: std::time::Instant,
+    ) -> Self {
+        Self {
+            status,
+            reason,
+            scenario: scenario.to_string(),
+            grid: [grid.n1, grid.n2],
+            wall_s: start.elapsed().as_secs_f64(),
+            node_steps_per_s: 0.0,
+        }
+    }
+}
+
 impl Summary {
     /// The summary of a run whose model ended at time `t` (ms) after `steps` steps.
     pub fn new(

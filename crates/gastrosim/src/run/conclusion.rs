@@ -68,12 +68,8 @@ pub(super) fn summarize<M: Model>(
     sections: Sections,
 ) -> Summary {
     let facts = RunFacts {
-        status,
-        reason,
-        scenario: scn.name.clone(),
-        grid: [grid.n1, grid.n2],
-        wall_s: start.elapsed().as_secs_f64(),
         node_steps_per_s: model.work() / loop_wall_s.max(1e-9),
+        ..RunFacts::now(status, reason, &scn.name, grid, start)
     };
     Summary::new(
         facts,
@@ -106,14 +102,13 @@ impl<'a> Conclusion<'a> {
         steps: u64,
         residual: f64,
     ) -> bool {
-        let facts = RunFacts {
+        let facts = RunFacts::now(
             status,
-            reason: Some(reason.to_string()),
-            scenario: self.scn.name.clone(),
-            grid: [grid.n1, grid.n2],
-            wall_s: self.start.elapsed().as_secs_f64(),
-            node_steps_per_s: 0.0,
-        };
+            Some(reason.to_string()),
+            &self.scn.name,
+            grid,
+            self.start,
+        );
         let s = Summary::before_start(facts, steps, residual);
         crate::output::write_status(&self.out.join("summary.json"), s.to_json().as_bytes()).is_ok()
     }

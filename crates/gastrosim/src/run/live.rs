@@ -356,26 +356,17 @@ impl Live {
     fn write_running(&self) -> Result<(), RunError> {
         if let Some(o) = &self.output {
             let t = each!(&self.inner, s => s.model().time());
-            let s = Summary::running(self.facts_now(Status::Running, None), t, self.steps());
+            let facts = crate::output::summary::RunFacts::now(
+                Status::Running,
+                None,
+                &self.scenario.name,
+                self.surface.grid,
+                self.start,
+            );
+            let s = Summary::running(facts, t, self.steps());
             write_atomic(&o.dir.join("summary.json"), s.to_json().as_bytes())?;
         }
         Ok(())
-    }
-
-    fn facts_now(
-        &self,
-        status: Status,
-        reason: Option<String>,
-    ) -> crate::output::summary::RunFacts {
-        let g = self.surface.grid;
-        crate::output::summary::RunFacts {
-            status,
-            reason,
-            scenario: self.scenario.name.clone(),
-            grid: [g.n1, g.n2],
-            wall_s: self.start.elapsed().as_secs_f64(),
-            node_steps_per_s: 0.0,
-        }
     }
 
     /// The resolved scenario.

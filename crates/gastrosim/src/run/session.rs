@@ -31,7 +31,7 @@ pub(super) struct Session {
     out: PathBuf,
     scenario_toml: String,
     scenario_name: String,
-    grid: [usize; 2],
+    grid: crate::grid::Grid,
     start: Instant,
     interrupt: Option<Interrupt>,
     checkpoint_every_ms: Option<f64>,
@@ -55,7 +55,7 @@ impl Session {
             out: out.to_path_buf(),
             scenario_toml: scn.to_toml(),
             scenario_name: scn.name.clone(),
-            grid: [grid.n1, grid.n2],
+            grid,
             start: Instant::now(),
             interrupt: opts.interrupt.clone(),
             checkpoint_every_ms: o.checkpoint.then_some(o.checkpoint_every_s * units::SECOND),
@@ -86,14 +86,13 @@ impl Session {
     }
 
     fn facts(&self) -> RunFacts {
-        RunFacts {
-            status: Status::Running,
-            reason: None,
-            scenario: self.scenario_name.clone(),
-            grid: self.grid,
-            wall_s: self.start.elapsed().as_secs_f64(),
-            node_steps_per_s: 0.0,
-        }
+        RunFacts::now(
+            Status::Running,
+            None,
+            &self.scenario_name,
+            self.grid,
+            self.start,
+        )
     }
 
     /// Put the guards on the loop: the interrupt, the checkpoint (every
