@@ -109,7 +109,7 @@ enum Cmd {
     Cell {
         /// A cell experiment (`cell.toml`; keys it lacks take its model's defaults).
         file: Option<PathBuf>,
-        /// Cell model: smooth-muscle, hh1952 or nagumo.
+        /// Cell model: smooth-muscle, hh1952, nagumo or aliev2000.
         #[arg(long, default_value = "smooth-muscle", conflicts_with = "file")]
         model: String,
         /// Output folder.
@@ -429,8 +429,11 @@ fn run_cmd(
                         println!("warning     {w}");
                     }
                     for (name, p) in &e.probes {
+                        let electrical = p
+                            .electrical_node
+                            .map_or(String::new(), |[i, j]| format!(", electrical [{i}, {j}]"));
                         println!(
-                            "probe       {name:<12} node [{}, {}] ({}) activated at {}",
+                            "probe       {name:<12} node [{}, {}]{electrical} ({}) activated at {}",
                             p.node[0],
                             p.node[1],
                             p.region,
@@ -848,7 +851,8 @@ fn cell_cmd(
             let kind: gastrosim::scenario::CellKind =
                 toml::Value::String(model.into()).try_into().map_err(|_| {
                     bad(format!(
-                        "--model {model}: unknown cell model (available: smooth-muscle, hh1952, nagumo)"
+                        "--model {model}: unknown cell model (available: {})",
+                        gastrosim::scenario::CellKind::NAMES
                     ))
                 })?;
             CellScenario::read(kind, set)

@@ -23,7 +23,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// One cell under a stimulus train, as `gastrosim cell` (without files): `model` is
-/// `smooth-muscle`, `hh1952` or `nagumo`; the keyword arguments are the keys of
+/// `smooth-muscle`, `hh1952`, `nagumo` or `aliev2000`; the keyword arguments are the keys of
 /// `cell.toml` (`t_end_ms=…`, `stimulus={"amplitude_uA_per_cm2": 40}`,
 /// `smooth_muscle={"g_ca": …}`). Returns `t_ms` and every state variable and current as
 /// numpy arrays, and `units` (name → unit). A cell that goes non-finite raises `RunError`.
@@ -37,7 +37,8 @@ fn cell<'py>(
     use gastrosim::scenario::{CellKind, CellScenario};
     let kind: CellKind = toml::Value::String(model.into()).try_into().map_err(|_| {
         errors::ScenarioError::new_err(format!(
-            "model = {model}: unknown cell model (available: smooth-muscle, hh1952, nagumo)"
+            "model = {model}: unknown cell model (available: {})",
+            CellKind::NAMES
         ))
     })?;
     let mut sets = Vec::new();

@@ -174,7 +174,7 @@ fn cable(threads: usize) -> Result<Row, BenchError> {
         .and_then(|s| s.resolved())
         .map_err(err)?;
     let surf = scn.reference_surface().map_err(err)?;
-    let probes = scn.probe_nodes(&surf).map_err(err)?;
+    let probes = scn.probe_sites(&surf).map_err(err)?;
     let mut best = f64::INFINITY;
     let mut cv = f64::NAN;
     let mut steps = 0;
@@ -191,7 +191,7 @@ fn cable(threads: usize) -> Result<Row, BenchError> {
             probes
                 .iter()
                 .find(|p| p.0 == name)
-                .map(|p| tissue.layers()[0].activation_times()[p.1])
+                .map(|p| tissue.layers()[0].activation_times()[p.1.electrical])
                 .unwrap_or(f64::NAN)
         };
         cv = 20.0 / (act("z4cm") - act("z2cm"));

@@ -1,6 +1,7 @@
 //! Electrical activity of the two smooth-muscle layers (paper eqs 8–14): cell kinetics,
 //! surface propagation, the nonlocal bidomain term, pacemakers.
 
+pub mod aliev2000;
 pub mod cable;
 pub mod cell;
 pub mod diffusion;

@@ -1,6 +1,7 @@
 //! The cell model chosen by a scenario, as one enum: static dispatch by `match` (one
 //! predictable branch per node-step; every arm inlines).
 
+use super::aliev2000::Aliev2000;
 use super::cell::{CellModel, MAX_CURRENTS, MAX_STATE};
 use super::hh1952::Hh1952;
 use super::nagumo::Nagumo;
@@ -15,6 +16,8 @@ pub enum Cell {
     Hh1952(Hh1952),
     /// Nagumo bistable reaction.
     Nagumo(Nagumo),
+    /// The two-variable slow-wave cell of Aliev, Richards & Wikswo (2000).
+    Aliev2000(Aliev2000),
 }
 
 macro_rules! forward {
@@ -23,6 +26,7 @@ macro_rules! forward {
             Cell::SmoothMuscle($m) => $e,
             Cell::Hh1952($m) => $e,
             Cell::Nagumo($m) => $e,
+            Cell::Aliev2000($m) => $e,
         }
     };
 }

@@ -3,7 +3,8 @@
 
 use super::fields::{check_layers, layer_quantities, layer_values};
 use super::{
-    electro_fields, Field, Model, NonFinite, Quantity, SummaryKey, SummaryScalars, Timing,
+    electro_fields, Field, Model, NonFinite, ProbeSite, Quantity, SummaryKey, SummaryScalars,
+    Timing,
 };
 use crate::electro::{Cell, ElectroError, Tissue};
 use crate::state::{State, StateError};
@@ -55,9 +56,9 @@ impl Model for FrozenElectro {
     fn probe_quantities(&self) -> Vec<Quantity> {
         layer_quantities(&self.tissue, false)
     }
-    fn probe_values(&self, nodes: &[usize], out: &mut Vec<f64>) {
-        for &k in nodes {
-            layer_values(&self.tissue, k, None, out);
+    fn probe_values(&self, sites: &[ProbeSite], out: &mut Vec<f64>) {
+        for s in sites {
+            layer_values(&self.tissue, s.electrical, None, out);
         }
     }
     fn check_finite(&self) -> Result<(), NonFinite> {

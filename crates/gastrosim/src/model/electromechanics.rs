@@ -37,7 +37,7 @@ use super::fields::{
 };
 use super::{
     active_fields, electro_fields, find_non_finite_v3, mechanics_fields, Field, Model, NonFinite,
-    Quantity, SummaryScalars, Timing,
+    ProbeSite, Quantity, SummaryScalars, Timing,
 };
 use crate::electro::{Cell, ElectroError, LayerKind, Tissue};
 use crate::mechanics::{ActiveLaw, Budget, MechanicsError, MembraneStepper, Mode, Pressure};
@@ -261,12 +261,6 @@ impl Electromechanics {
     /// The electrical layers' own grid, if they have one.
     pub fn electro_grid(&self) -> Option<&ElectroGrid> {
         self.egrid.as_ref()
-    }
-
-    /// The electrical node that shows mechanics node `k`.
-    #[inline]
-    fn electrical_node(&self, k: usize) -> usize {
-        self.egrid.as_ref().map_or(k, |g| g.transfer.fine_of(k))
     }
 
     /// The mechanics node that reports electrical node `k` (the nearest one): errors and
@@ -531,16 +525,18 @@ impl Model for Electromechanics {
         q.extend(membrane_quantities());
         q
     }
-    fn probe_values(&self, nodes: &[usize], out: &mut Vec<f64>) {
-        if nodes.is_empty() {
+    fn probe_values(&self, sites: &[ProbeSite], out: &mut Vec<f64>) {
+        if sites.is_empty() {
             return;
         }
         let nf = self.stepper.node_fields();
         let fl = self.stepper.membrane().force_length;
-        for &k in nodes {
-            // The applied force at the probe node only (the node fields hold its stretches).
+        for s in sites {
+            let k = s.node;
+            // The applied force at the probe's mechanics node (the node fields hold its
+            // stretches); the layers' values at its electrical node.
             let ta = fl.applied(self.ta[k], [nf.lambda_c[k], nf.lambda_l[k]]);
-            layer_values(&self.tissue, self.electrical_node(k), Some(ta), out);
+            layer_values(&self.tissue, s.electrical, Some(ta), out);
             membrane_values(&nf, k, out);
         }
     }

@@ -2,7 +2,7 @@
 
 use super::fields::{membrane_quantities, membrane_values};
 use super::{
-    find_non_finite_v3, mechanics_fields, Field, FrameArray, Model, NonFinite, Quantity,
+    find_non_finite_v3, mechanics_fields, Field, FrameArray, Model, NonFinite, ProbeSite, Quantity,
     SummaryScalars, Timing,
 };
 use crate::mechanics::{MechanicsError, MembraneStepper, Mode};
@@ -87,13 +87,13 @@ impl Model for MechanicsModel {
     fn probe_quantities(&self) -> Vec<Quantity> {
         membrane_quantities()
     }
-    fn probe_values(&self, nodes: &[usize], out: &mut Vec<f64>) {
-        if nodes.is_empty() {
+    fn probe_values(&self, sites: &[ProbeSite], out: &mut Vec<f64>) {
+        if sites.is_empty() {
             return;
         }
         let nf = self.stepper.node_fields();
-        for &k in nodes {
-            membrane_values(&nf, k, out);
+        for s in sites {
+            membrane_values(&nf, s.node, out);
         }
     }
     fn check_finite(&self) -> Result<(), NonFinite> {

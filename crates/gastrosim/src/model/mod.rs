@@ -34,6 +34,29 @@ pub use single_cell::SingleCell;
 use crate::state::{State, StateError};
 use crate::vec3::V3;
 
+/// Where a probe records: its node on the model's (mechanics) grid, for the membrane's
+/// quantities, and its node on the electrical layers' grid, for theirs. The two are the
+/// same node when the layers have no grid of their own; otherwise each is the node of its
+/// own grid nearest the probe's position, so that an electrical probe does not move when
+/// only the mechanics grid is refined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ProbeSite {
+    /// The node of the model's grid.
+    pub node: usize,
+    /// The node of the electrical layers' grid.
+    pub electrical: usize,
+}
+
+impl ProbeSite {
+    /// A probe at `node` of a model whose layers (if any) share its grid.
+    pub fn at(node: usize) -> Self {
+        Self {
+            node,
+            electrical: node,
+        }
+    }
+}
+
 /// A model that the time loop can step.
 pub trait Model {
     /// Why a step failed.
@@ -79,8 +102,8 @@ pub trait Model {
     fn probe_quantities(&self) -> Vec<Quantity> {
         Vec::new()
     }
-    /// Append, for each node of `nodes`, the values of [`Model::probe_quantities`].
-    fn probe_values(&self, _nodes: &[usize], _out: &mut Vec<f64>) {}
+    /// Append, for each probe site of `sites`, the values of [`Model::probe_quantities`].
+    fn probe_values(&self, _sites: &[ProbeSite], _out: &mut Vec<f64>) {}
 
     /// The first non-finite value of the state, if any.
     fn check_finite(&self) -> Result<(), NonFinite>;

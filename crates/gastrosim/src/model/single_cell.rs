@@ -1,7 +1,9 @@
 //! One cell under a stimulus train as a [`Model`] (`gastrosim cell`): a single node whose
 //! "probe" records every state variable and current.
 
-use super::{find_non_finite, Field, Model, NonFinite, Quantity, SummaryScalars, Timing};
+use super::{
+    find_non_finite, Field, Model, NonFinite, ProbeSite, Quantity, SummaryScalars, Timing,
+};
 use crate::electro::cell::{CellModel, MAX_CURRENTS, MAX_STATE};
 use crate::electro::single_cell::StimulusTrain;
 use crate::electro::Cell;
@@ -78,12 +80,12 @@ impl Model for SingleCell {
             .map(|(n, u)| Quantity::new(n, u))
             .collect()
     }
-    fn probe_values(&self, nodes: &[usize], out: &mut Vec<f64>) {
+    fn probe_values(&self, sites: &[ProbeSite], out: &mut Vec<f64>) {
         let ns = self.cell.n_state();
         let mut cur = [0.0; MAX_CURRENTS];
         self.cell.eval_currents(&self.y, &mut cur);
         let nc = self.cell.current_names().len();
-        for _ in nodes {
+        for _ in sites {
             out.extend_from_slice(&self.y[..ns]);
             out.extend_from_slice(&cur[..nc]);
         }

@@ -4,8 +4,9 @@
 use super::tables::{FieldTables, Stats};
 use crate::electro::{Cell, CellModel, PropagationScheme, Splitting, Tissue};
 use crate::geometry::ReferenceSurface;
+use crate::grid::Grid;
 use crate::mechanics::Budget;
-use crate::model::{SummaryKey, SummaryScalars};
+use crate::model::{ProbeSite, SummaryKey, SummaryScalars};
 use crate::simulation::Status;
 use crate::units;
 use serde::{Deserialize, Serialize};
@@ -116,8 +117,12 @@ pub struct ElectroSummary {
 /// One probe in the summary.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ProbeSummary {
-    /// Grid node `[i, j]`.
+    /// Grid node `[i, j]` (of the mechanics grid in a coupled run).
     pub node: [usize; 2],
+    /// Node `[i, j]` of the electrical layers' own grid, where the activation times are
+    /// taken, when they have one (`grid.electro_refinement` > 1 in a coupled run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub electrical_node: Option<[usize; 2]>,
     /// Region name.
     pub region: String,
     /// Activation time per layer (s), null if the layer never activated there.
@@ -386,17 +391,24 @@ fn spread_warnings(tissue: &Tissue<Cell>, surf: &ReferenceSurface) -> Vec<String
 }
 
 /// The electrical facts of a run: steps, limits, activated fractions and the probes'
-/// activation times (`probes`: name and node).
+/// activation times. `surf` is the tissue's surface; `probes` are named by their node of
+/// `mechanics` (the run's grid), their activation times taken at their electrical node.
 pub fn electro_summary(
     tissue: &Tissue<Cell>,
-    probes: &[(String, usize)],
+    probes: &[(String, ProbeSite)],
     surf: &ReferenceSurface,
+    mechanics: Grid,
 ) -> ElectroSummary {
     let g = surf.grid;
     let name = |l: &crate::electro::Layer<Cell>| l.kind().name().to_string();
     let mut probe_summary = BTreeMap::new();
-    for (probe, k) in probes {
-        let (i, j) = g.ij(*k);
+    for (probe, site) in probes {
+        let (i, j) = mechanics.ij(site.node);
+        let k = &site.electrical;
+        let electrical_node = (g != mechanics).then(|| {
+            let (i, j) = g.ij(*k);
+            [i, j]
+        });
         let activation_s = tissue
             .layers()
             .iter()
@@ -409,6 +421,7 @@ pub fn electro_summary(
             probe.clone(),
             ProbeSummary {
                 node: [i, j],
+                electrical_node,
                 region: surf.region_names[surf.region[*k] as usize].clone(),
                 activation_s,
             },

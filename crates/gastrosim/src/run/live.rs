@@ -14,7 +14,7 @@ use super::phases::{
 use super::resolution::Advice;
 use super::{Claim, NotInflated, RunError};
 use crate::geometry::ReferenceSurface;
-use crate::model::{Electromechanics, Field, FrozenElectro, MechanicsModel, Model};
+use crate::model::{Electromechanics, Field, FrozenElectro, MechanicsModel, Model, ProbeSite};
 use crate::output::summary::{electro_summary, Summary};
 use crate::output::tables::Envelope;
 use crate::output::write_atomic;
@@ -75,7 +75,7 @@ pub struct Live {
     phase: Phase,
     inner: Loop,
     /// The probes and their nodes.
-    probe_nodes: Vec<(String, usize)>,
+    probe_sites: Vec<(String, ProbeSite)>,
     /// The probes' samples (at the start and every `output.probe_every_ms`, as `probes.csv`).
     probes: Arc<Mutex<ProbeTable>>,
     /// A coupled run's per-region envelope over the run (`regions_over_run.csv`).
@@ -302,10 +302,10 @@ impl Live {
             }
         };
         let surface = Arc::new(surface);
-        let probe_nodes = resolved.probe_nodes(&surface)?;
-        let (recorder, probes) = ProbeRecorder::new(&probe_nodes);
+        let probe_sites = resolved.probe_sites(&surface)?;
+        let (recorder, probes) = ProbeRecorder::new(&probe_sites);
         let mut inner = inner;
-        if !probe_nodes.is_empty() {
+        if !probe_sites.is_empty() {
             let every = Schedule::every_ms(resolved.output.probe_every_ms);
             each!(&mut inner, s => { s.add_callback(every, recorder); });
         }
@@ -314,7 +314,7 @@ impl Live {
         let envelope = peaks.as_ref().map(|p| p.shared());
         match &out {
             Some((dir, _)) => {
-                each!(&mut inner, s => attach_writers(s, &resolved, &surface, dir, &probe_nodes, peaks))
+                each!(&mut inner, s => attach_writers(s, &resolved, &surface, dir, &probe_sites, peaks))
             }
             None => {
                 if let (Some(p), Loop::Coupled(s)) = (peaks, &mut inner) {
@@ -336,7 +336,7 @@ impl Live {
             surface,
             phase,
             inner,
-            probe_nodes,
+            probe_sites,
             probes,
             envelope,
             inflation,
@@ -483,7 +483,12 @@ impl Live {
             Loop::Mechanics(_) => Sections::default(),
             Loop::Frozen(s) => Sections::of(
                 Some(with_advice(
-                    electro_summary(s.model().tissue(), &self.probe_nodes, &self.surface),
+                    electro_summary(
+                        s.model().tissue(),
+                        &self.probe_sites,
+                        &self.surface,
+                        self.surface.grid,
+                    ),
                     advice(),
                 )),
                 None,
@@ -498,7 +503,7 @@ impl Live {
                 let inflation = self.inflation.expect("a coupled run has an inflation");
                 Sections::of(
                     Some(with_advice(
-                        coupled_electro_summary(em, &self.probe_nodes, &self.surface),
+                        coupled_electro_summary(em, &self.probe_sites, &self.surface),
                         advice(),
                     )),
                     Some(coupling_summary(em, &inflation, over_run)),
@@ -626,7 +631,7 @@ impl Live {
                 )?;
             }
         });
-        if !self.probe_nodes.is_empty() {
+        if !self.probe_sites.is_empty() {
             let table = self.probes();
             write_atomic(&dir.join("probes.csv"), table.to_csv().as_bytes())?;
             #[cfg(feature = "plots")]

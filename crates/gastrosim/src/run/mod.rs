@@ -174,7 +174,7 @@ pub fn check(scn: &Scenario) -> Result<Checked, RunError> {
     let memory = check_memory(scn, default_limit())?;
     let resolved = scn.resolved()?;
     let surf = resolved.reference_surface()?;
-    resolved.probe_nodes(&surf)?;
+    resolved.probe_sites(&surf)?;
     let mechanics = if resolved.time.mode == TimeMode::Frozen {
         None
     } else {

@@ -10,7 +10,7 @@ use crate::geometry::ReferenceSurface;
 use crate::mechanics::{MechanicsError, MembraneStepper, Mode, Pressure, PressureLaw};
 use crate::model::{
     mechanics_fields, CouplingError, CouplingParams, Electromechanics, Field, FrozenElectro,
-    MechanicsModel, Model,
+    MechanicsModel, Model, ProbeSite,
 };
 use crate::output::summary::{electro_summary, CouplingSummary};
 use crate::output::{write_atomic, OutputError};
@@ -188,7 +188,7 @@ pub(super) fn map_markers(
         }
         // A probe on a pacemaker's centre is named in the pacemaker's label (two labels on
         // one spot would hide each other).
-        let probes = scn.probe_nodes(surf)?;
+        let probes = scn.probe_sites(surf)?;
         let mut m: Vec<_> = centres
             .iter()
             .map(|(c, layers)| {
@@ -198,15 +198,15 @@ pub(super) fn map_markers(
                     "pacemaker"
                 };
                 let mut label = format!("{what} ({})", layers.join(", "));
-                for (name, _) in probes.iter().filter(|(_, node)| node == c) {
+                for (name, _) in probes.iter().filter(|(_, site)| site.node == *c) {
                     label.push_str(&format!(", probe {name}"));
                 }
                 at(*c, label, true)
             })
             .collect();
-        for (name, node) in probes {
-            if !centres.iter().any(|(c, _)| *c == node) {
-                m.push(at(node, name, false));
+        for (name, site) in probes {
+            if !centres.iter().any(|(c, _)| *c == site.node) {
+                m.push(at(site.node, name, false));
             }
         }
         Ok(m)
@@ -228,7 +228,7 @@ pub(super) fn attach_writers<'a, M: Model + 'a>(
     scn: &Scenario,
     surf: &Arc<ReferenceSurface>,
     out: &Path,
-    probes: &[(String, usize)],
+    probes: &[(String, ProbeSite)],
     envelope: Option<EnvelopeRecorder>,
 ) {
     let o = &scn.output;
@@ -296,7 +296,7 @@ pub(super) fn run_mechanics(
 ) -> Result<RunOutcome, RunError> {
     let start = Instant::now();
     let (resolved, surf, stepper) = super::setup(scn)?;
-    let probes = resolved.probe_nodes(&surf)?;
+    let probes = resolved.probe_sites(&surf)?;
     let session = Session::new(&resolved, out, surf.grid, opts, resume);
     let c = Conclusion::new(&resolved, out, start, Phase::Mechanics);
     if let Err(e) = write_atomic(&out.join("scenario.toml"), resolved.to_toml().as_bytes()) {
@@ -428,7 +428,7 @@ pub(super) fn run_frozen(
     }
     let surf = resolved.reference_surface()?;
     let tissue = resolved.tissue(&surf, &surf.x)?;
-    let probes = resolved.probe_nodes(&surf)?;
+    let probes = resolved.probe_sites(&surf)?;
     let g = surf.grid;
     let session = Session::new(&resolved, out, g, opts, resume);
     let c = Conclusion::new(&resolved, out, start, Phase::Frozen);
@@ -452,7 +452,10 @@ pub(super) fn run_frozen(
         attach_writers(&mut sim, &resolved, &surf, out, &probes, None);
         run_reporting(sim, obs, "electrical", Goal::Time(t_end_s), &session)?
     };
-    let electro = with_advice(electro_summary(model.tissue(), &probes, &surf), advice);
+    let electro = with_advice(
+        electro_summary(model.tissue(), &probes, &surf, surf.grid),
+        advice,
+    );
     c.conclude(
         Arc::unwrap_or_clone(surf),
         &model,
@@ -717,27 +720,14 @@ fn coupled_pressure(
 }
 
 /// The electrical summary of a coupled run, measured on the electrical grid (activated areas
-/// with its own nodal areas; probes at their common nodes, reported by their mechanics node).
+/// with its own nodal areas; probes at their electrical nodes, named by their mechanics node).
 pub(crate) fn coupled_electro_summary(
     em: &Electromechanics,
-    probes: &[(String, usize)],
+    probes: &[(String, ProbeSite)],
     surf: &ReferenceSurface,
 ) -> crate::output::summary::ElectroSummary {
-    let Some(g) = em.electro_grid() else {
-        return electro_summary(em.tissue(), probes, surf);
-    };
-    let fine: Vec<(String, usize)> = probes
-        .iter()
-        .map(|(n, k)| (n.clone(), g.transfer.fine_of(*k)))
-        .collect();
-    let mut e = electro_summary(em.tissue(), &fine, &g.surface);
-    for (name, k) in probes {
-        if let Some(p) = e.probes.get_mut(name) {
-            let (i, j) = surf.grid.ij(*k);
-            p.node = [i, j];
-        }
-    }
-    e
+    let esurf = em.electro_grid().map_or(surf, |g| &g.surface);
+    electro_summary(em.tissue(), probes, esurf, surf.grid)
 }
 
 /// Couple an inflated membrane to the scenario's tissue (built on the inflated surface).
@@ -935,7 +925,7 @@ pub(super) fn run_electromechanical(
     let (resolved, surf, stepper) = super::setup(scn)?;
     // Bad electrical input is reported before any work.
     let _ = resolved.reference_tissue(&surf)?;
-    let probes = resolved.probe_nodes(&surf)?;
+    let probes = resolved.probe_sites(&surf)?;
     let c = Conclusion::new(&resolved, out, start, Phase::Coupled);
     let g = surf.grid;
     let mut session = Session::new(&resolved, out, g, opts, resume);
@@ -1072,14 +1062,14 @@ mod tests {
             "pacemakers (circular, longitudinal), probe pacemaker"
         );
         let probes: Vec<_> = scn
-            .probe_nodes(&surf)
+            .probe_sites(&surf)
             .unwrap()
             .into_iter()
             .filter(|(name, _)| name != "pacemaker")
             .collect();
         assert_eq!(m.len(), 1 + probes.len());
-        for ((name, node), mark) in probes.iter().zip(m.iter().skip(1)) {
-            let (i, j) = surf.grid.ij(*node);
+        for ((name, site), mark) in probes.iter().zip(m.iter().skip(1)) {
+            let (i, j) = surf.grid.ij(site.node);
             assert_eq!(&mark.label, name);
             assert_eq!((mark.s1, mark.s2), (surf.s1_deg[i], surf.s2_cm[j]));
         }

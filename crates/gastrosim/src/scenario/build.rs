@@ -17,6 +17,7 @@ use crate::electro::{
 use crate::geometry::{self, Band, ReferenceSurface, Sides};
 use crate::grid::Grid;
 use crate::mechanics::{Bending, EndCondition, Membrane, Pressure, PressureLaw};
+use crate::model::ProbeSite;
 use crate::transfer::{ElectroGrid, GridTransfer};
 use crate::units;
 use crate::vec3::{norm, sub, V3};
@@ -183,7 +184,14 @@ impl Scenario {
     /// The cell model of the scenario.
     pub fn cell(&self) -> Result<Cell, ScenarioError> {
         let e = self.electro.clone().unwrap_or_default();
-        build_cell(e.model, &e.smooth_muscle, &e.hh1952, &e.nagumo, "electro.")
+        build_cell(
+            e.model,
+            &e.smooth_muscle,
+            &e.hh1952,
+            &e.nagumo,
+            &e.aliev2000,
+            "electro.",
+        )
     }
 
     /// The electrical layers' own grid, when `grid.electro_refinement = r > 1`: the same
@@ -210,14 +218,24 @@ impl Scenario {
         self.tissue_on(surf, None, x)
     }
 
+    /// The electrical grid of its own a run of this scenario puts its layers on: that of
+    /// [`Self::electro_grid`] in an electromechanical run, none otherwise (a frozen run's
+    /// layers live on the reference surface itself).
+    pub fn run_electro_grid(
+        &self,
+        surf: &ReferenceSurface,
+    ) -> Result<Option<ElectroGrid>, ScenarioError> {
+        if self.time.mode != super::schema::TimeMode::Electromechanical {
+            return Ok(None);
+        }
+        self.electro_grid(surf)
+    }
+
     /// Build the tissue a run of this scenario would build on its reference surface `surf`:
     /// on the electrical grid of its own when the scenario has one (electromechanical runs),
     /// else on `surf` (so that a check meets the errors the run would give).
     pub fn reference_tissue(&self, surf: &ReferenceSurface) -> Result<Tissue<Cell>, ScenarioError> {
-        if self.time.mode != super::schema::TimeMode::Electromechanical {
-            return self.tissue(surf, &surf.x);
-        }
-        match self.electro_grid(surf)? {
+        match self.run_electro_grid(surf)? {
             None => self.tissue(surf, &surf.x),
             Some(g) => self.tissue_on(surf, Some(&g), &g.surface.x),
         }
@@ -225,10 +243,12 @@ impl Scenario {
 
     /// Build the tissue on the electrical grid: `surf` itself when `electro` is `None`,
     /// otherwise `electro`'s refined grid, with `x` the positions (cm) on that grid.
-    /// Pacemakers are located on the mechanics surface `surf` and take the electrical nodes
-    /// within their radius of their centre; a pacemaker with no node within its radius
-    /// stimulates the one electrical node at its centre (whose area is 1/r² of a mechanics
-    /// node's).
+    /// A pacemaker's centre is its position on the electrical grid's reference surface
+    /// ([`Location::point`]: a point given by angle and along-coordinate is taken where it
+    /// is, not at a node; a `node` is the mechanics grid's), so that it does not move when
+    /// only the mechanics grid is refined. It stimulates the electrical nodes within its
+    /// radius of that centre; with none within its radius, the electrical node nearest the
+    /// centre.
     pub fn tissue_on(
         &self,
         surf: &ReferenceSurface,
@@ -238,7 +258,6 @@ impl Scenario {
         let e = self.electro.clone().unwrap_or_default();
         let cell = self.cell()?;
         let esurf = electro.map_or(surf, |g| &g.surface);
-        let fine_of = |k: usize| electro.map_or(k, |g| g.transfer.fine_of(k));
         let grid = esurf.grid;
         let layers: Vec<Layer<Cell>> = e
             .layers
@@ -302,13 +321,19 @@ impl Scenario {
             .collect::<Result<_, ScenarioError>>()?;
         let mut pacemakers = Vec::new();
         for (k, p) in self.pacemakers.iter().enumerate() {
-            let centre = p.at.resolve(surf, &format!("pacemaker[{k}]"))?;
-            let c = surf.x[centre];
+            let key = format!("pacemaker[{k}]");
+            let c = match p.at.node {
+                Some(_) => surf.x[p.at.resolve(surf, &key)?],
+                None => p.at.point(esurf, &key)?,
+            };
+            let distance = |n: usize| norm(sub(esurf.x[n], c));
             let mut nodes: Vec<usize> = (0..grid.nodes())
-                .filter(|&n| norm(sub(esurf.x[n], c)) <= p.radius_cm)
+                .filter(|&n| distance(n) <= p.radius_cm)
                 .collect();
             if nodes.is_empty() {
-                nodes.push(fine_of(centre));
+                let nearest =
+                    (0..grid.nodes()).min_by(|&a, &b| distance(a).total_cmp(&distance(b)));
+                nodes.extend(nearest);
             }
             let layer = e.layers.iter().position(|&l| l == p.layer).unwrap_or(0);
             let train = StimulusTrain {
@@ -349,24 +374,43 @@ impl Scenario {
 
     /// The activation threshold of the layers (mV; 1 for Nagumo's 0–1 variable: 0.5):
     /// `electro.activation_threshold_mV`, else `cell`'s resting potential +
-    /// `electro.activation_rise_mV`.
+    /// `electro.activation_rise_mV`; for the slow-wave cell (whose oscillating form has no
+    /// rest), half-way up its span, `phi_rest_mV + amplitude_mV/2`.
     pub fn activation_threshold(&self, cell: &Cell) -> f64 {
         let e = self.electro.clone().unwrap_or_default();
         e.activation_threshold_mv.unwrap_or(match e.model {
             CellKind::Nagumo => 0.5,
+            CellKind::Aliev2000 => e.aliev2000.phi_rest_mv + 0.5 * e.aliev2000.amplitude_mv,
             _ => cell.resting_state()[0] + e.activation_rise_mv,
         })
     }
 
-    /// Probe names and nodes.
-    pub fn probe_nodes(
+    /// Probe names and sites: the node of `surf` nearest each probe's position, for the
+    /// membrane's quantities, and the node of the run's electrical grid
+    /// ([`Self::run_electro_grid`]) nearest it, for the layers' (a `node` given by indices is
+    /// the mechanics grid's, and its electrical node the same point).
+    pub fn probe_sites(
         &self,
         surf: &ReferenceSurface,
-    ) -> Result<Vec<(String, usize)>, ScenarioError> {
+    ) -> Result<Vec<(String, ProbeSite)>, ScenarioError> {
+        let egrid = if self.probes.is_empty() {
+            None
+        } else {
+            self.run_electro_grid(surf)?
+        };
         self.probes
             .iter()
             .enumerate()
-            .map(|(k, p)| Ok((p.name.clone(), p.at.resolve(surf, &format!("probe[{k}]"))?)))
+            .map(|(k, p)| {
+                let key = format!("probe[{k}]");
+                let node = p.at.resolve(surf, &key)?;
+                let electrical = match &egrid {
+                    None => node,
+                    Some(g) if p.at.node.is_some() => g.transfer.fine_of(node),
+                    Some(g) => p.at.resolve(&g.surface, &key)?,
+                };
+                Ok((p.name.clone(), ProbeSite { node, electrical }))
+            })
             .collect()
     }
 }
@@ -377,6 +421,7 @@ pub(crate) fn build_cell(
     sm: &crate::electro::smooth_muscle::SmoothMuscleParams,
     hh: &crate::electro::hh1952::Hh1952Params,
     nagumo: &crate::electro::nagumo::NagumoParams,
+    aliev: &crate::electro::aliev2000::Aliev2000Params,
     prefix: &str,
 ) -> Result<Cell, ScenarioError> {
     let err = |table: &str| {
@@ -397,10 +442,48 @@ pub(crate) fn build_cell(
                 .map_err(|p| param_error(&format!("{prefix}nagumo"), &p))?;
             Cell::Nagumo(Nagumo { p: *nagumo })
         }
+        CellKind::Aliev2000 => Cell::Aliev2000(
+            crate::electro::aliev2000::Aliev2000::new(*aliev)
+                .map_err(|p| param_error(&format!("{prefix}aliev2000"), &p))?,
+        ),
     })
 }
 
 impl Location {
+    /// The position (cm) on `surf`: for `at_deg_cm` the point at that angle and
+    /// along-coordinate, interpolated bilinearly between the four nodes around it (second
+    /// order in the spacing, so that it does not move with the grid); otherwise the node
+    /// that [`Self::resolve`] gives.
+    pub fn point(&self, surf: &ReferenceSurface, key: &str) -> Result<V3, ScenarioError> {
+        let k = self.resolve(surf, key)?;
+        let (Some([a, s]), None, None) = (self.at_deg_cm, &self.region, self.node) else {
+            return Ok(surf.x[k]);
+        };
+        let g = surf.grid;
+        let u = a.rem_euclid(360.0) / 360.0 * g.n1 as f64;
+        let i0 = u.floor() as usize % g.n1;
+        let fu = u - u.floor();
+        let s2 = &surf.s2_cm;
+        let j0 = s2
+            .partition_point(|&v| v <= s)
+            .saturating_sub(1)
+            .min(g.n2.saturating_sub(2));
+        let j1 = (j0 + 1).min(g.n2 - 1);
+        let span = s2[j1] - s2[j0];
+        let fs = if span > 0.0 {
+            ((s - s2[j0]) / span).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let mut p = [0.0; 3];
+        for (i, wi) in [(i0, 1.0 - fu), (i0 + 1, fu)] {
+            for (j, wj) in [(j0, 1.0 - fs), (j1, fs)] {
+                crate::vec3::add_to(&mut p, crate::vec3::scale(wi * wj, surf.x[g.idx(i, j)]));
+            }
+        }
+        Ok(p)
+    }
+
     /// The node index on `surf`.
     pub fn resolve(&self, surf: &ReferenceSurface, key: &str) -> Result<usize, ScenarioError> {
         let g = surf.grid;
@@ -521,4 +604,99 @@ fn mean_spacings(grid: crate::grid::Grid, x: &[V3]) -> (f64, f64) {
         a / grid.nodes() as f64,
         b / (grid.n1 * (grid.n2 - 1)) as f64,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(name: &str, set: &[String]) -> Scenario {
+        Scenario::builtin(name, set).unwrap().resolved().unwrap()
+    }
+
+    #[test]
+    fn a_point_by_angle_and_along_position_is_between_the_nodes_not_at_one() {
+        let scn = scenario("cylinder", &[]);
+        let surf = scn.reference_surface().unwrap();
+        let g = surf.grid;
+        let at = |a: f64, s: f64| Location {
+            at_deg_cm: Some([a, s]),
+            ..Default::default()
+        };
+        let close = |p: V3, q: V3| norm(sub(p, q)) < 1e-12;
+        let (i, j) = (3, 5);
+        let (a, s) = (surf.s1_deg[i], surf.s2_cm[j]);
+        assert!(close(
+            at(a, s).point(&surf, "p").unwrap(),
+            surf.x[g.idx(i, j)]
+        ));
+        // Half-way between two rings: the mid-point of the two nodes (the cylinder is
+        // straight along), not either node.
+        let mid = 0.5 * (surf.s2_cm[j] + surf.s2_cm[j + 1]);
+        let p = at(a, mid).point(&surf, "p").unwrap();
+        let m = crate::vec3::scale(
+            0.5,
+            crate::vec3::add(surf.x[g.idx(i, j)], surf.x[g.idx(i, j + 1)]),
+        );
+        assert!(close(p, m), "{p:?} {m:?}");
+        // A quarter of a column spacing before the seam: 1/4 of the last column, 3/4 of the
+        // first.
+        let a = 360.0 - 0.25 * 360.0 / g.n1 as f64;
+        let p = at(a, s).point(&surf, "p").unwrap();
+        let q = crate::vec3::add(
+            crate::vec3::scale(0.25, surf.x[g.idx(g.n1 - 1, j)]),
+            crate::vec3::scale(0.75, surf.x[g.idx(0, j)]),
+        );
+        assert!(close(p, q), "{p:?} {q:?}");
+        // The end rings and a position outside the surface.
+        let smax = *surf.s2_cm.last().unwrap();
+        assert!(close(
+            at(0.0, smax).point(&surf, "p").unwrap(),
+            surf.x[g.idx(0, g.n2 - 1)]
+        ));
+        assert!(close(at(0.0, 0.0).point(&surf, "p").unwrap(), surf.x[0]));
+        let e = at(0.0, smax + 1.0).point(&surf, "probe[2]").unwrap_err();
+        assert!(e.to_string().contains("probe[2].at_deg_cm"), "{e}");
+    }
+
+    /// The §5.2 default's pacemakers (at 7.5 cm, between rings of every grid here) and
+    /// probes, on one 64 × 65 electrical grid reached from three mechanics grids: the same
+    /// electrical nodes stimulated and recorded. Located on the mechanics grid, as before,
+    /// the pacemakers sat on the ring at 7.70 cm (17 rings) or 7.35 cm (33 rings).
+    #[test]
+    fn pacemakers_and_probes_do_not_move_when_only_the_mechanics_grid_is_refined() {
+        let levels = [(16, 17, 4), (32, 33, 2), (64, 65, 1)];
+        let mut seen: Option<(Vec<Vec<usize>>, Vec<usize>)> = None;
+        for (around, along, r) in levels {
+            let set = [
+                format!("grid.around={around}"),
+                format!("grid.along={along}"),
+                format!("grid.electro_refinement={r}"),
+            ];
+            let scn = scenario("electromechanical", &set);
+            let surf = scn.reference_surface().unwrap();
+            let tissue = scn.reference_tissue(&surf).unwrap();
+            assert_eq!(tissue.layers()[0].phi().len(), 64 * 65);
+            let stimulated: Vec<Vec<usize>> = tissue
+                .pacemakers()
+                .iter()
+                .map(|p| p.nodes.clone())
+                .collect();
+            let probes: Vec<usize> = scn
+                .probe_sites(&surf)
+                .unwrap()
+                .iter()
+                .map(|(_, s)| s.electrical)
+                .collect();
+            assert!(stimulated.iter().all(|n| !n.is_empty()));
+            assert!(!probes.is_empty());
+            match &seen {
+                None => seen = Some((stimulated, probes)),
+                Some((st, pr)) => {
+                    assert_eq!(&stimulated, st, "pacemakers at {around} × {along}");
+                    assert_eq!(&probes, pr, "probes at {around} × {along}");
+                }
+            }
+        }
+    }
 }

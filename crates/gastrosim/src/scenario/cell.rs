@@ -4,6 +4,7 @@ use super::deprecated::{as_typed, rename_keys, rename_overrides, Deprecation, CE
 use super::error::{finite_gt, invalid, param_error};
 use super::schema::CellKind;
 use super::{apply_override, ScenarioError};
+use crate::electro::aliev2000::Aliev2000Params;
 use crate::electro::hh1952::Hh1952Params;
 use crate::electro::model::Cell;
 use crate::electro::nagumo::NagumoParams;
@@ -31,6 +32,8 @@ pub struct CellScenario {
     pub hh1952: Hh1952Params,
     /// Nagumo parameters.
     pub nagumo: NagumoParams,
+    /// Slow-wave cell parameters.
+    pub aliev2000: Aliev2000Params,
 }
 
 impl Default for CellScenario {
@@ -50,6 +53,7 @@ impl Default for CellScenario {
             smooth_muscle: SmoothMuscleParams::default(),
             hh1952: Hh1952Params::default(),
             nagumo: NagumoParams::default(),
+            aliev2000: Aliev2000Params::default(),
         }
     }
 }
@@ -104,7 +108,7 @@ impl CellScenario {
                 invalid(
                     "model",
                     v,
-                    "is not a cell model (smooth-muscle, hh1952, nagumo)".into(),
+                    format!("is not a cell model ({})", CellKind::NAMES),
                 )
             })?,
             None => CellKind::SmoothMuscle,
@@ -116,6 +120,40 @@ impl CellScenario {
             .map_err(|e| as_typed(e, overrides, &renamed))
     }
 
+    /// The defaults of an experiment with `model`: its step, length, sampling and stimulus
+    /// (HH-1952: 30 ms, one 20 µA/cm² × 1 ms pulse at 0.005 ms; the slow-wave cell: two
+    /// minutes, 5.7 cycles of the ICC cell, at 1 ms, with one kick of 0.05 µA/cm² × 200 ms
+    /// that sets it going from its unstable fixed point; the others 1.5 s of the calibrated
+    /// train at 0.01 ms).
+    fn defaults(model: CellKind) -> Self {
+        // (dt, t_end, record_every, amplitude, duration, count, period, start)
+        let (dt_ms, t_end_ms, record_every, amplitude, duration, count, period, start) = match model
+        {
+            CellKind::Hh1952 => (0.005, 30.0, 2, 20.0, 1.0, 1, 1.0, 2.0),
+            CellKind::Aliev2000 => (1.0, 120_000.0, 10, 0.05, 200.0, 1, 200.0, 10.0),
+            CellKind::SmoothMuscle | CellKind::Nagumo => {
+                return Self {
+                    model,
+                    ..Self::default()
+                }
+            }
+        };
+        Self {
+            model,
+            dt_ms,
+            t_end_ms,
+            record_every,
+            stimulus: StimulusTrain {
+                amplitude,
+                duration,
+                count,
+                period,
+                start,
+            },
+            ..Self::default()
+        }
+    }
+
     /// The model's defaults, then the keys of `file`, then the overrides.
     fn read_renamed(
         model: CellKind,
@@ -123,22 +161,7 @@ impl CellScenario {
         source: &str,
         overrides: &[String],
     ) -> Result<Self, ScenarioError> {
-        let mut base = Self {
-            model,
-            ..Self::default()
-        };
-        if model == CellKind::Hh1952 {
-            base.dt_ms = 0.005;
-            base.t_end_ms = 30.0;
-            base.record_every = 2;
-            base.stimulus = StimulusTrain {
-                amplitude: 20.0,
-                duration: 1.0,
-                count: 1,
-                period: 1.0,
-                start: 2.0,
-            };
-        }
+        let base = Self::defaults(model);
         let mut table: toml::Table = toml::Value::try_from(&base)
             .ok()
             .and_then(|v| v.as_table().cloned())
@@ -242,6 +265,7 @@ impl CellScenario {
             &self.smooth_muscle,
             &self.hh1952,
             &self.nagumo,
+            &self.aliev2000,
             "",
         )
     }

@@ -289,6 +289,10 @@ impl Scenario {
                 .nagumo
                 .validate()
                 .map_err(|m| param_error("electro.nagumo", &m))?,
+            CellKind::Aliev2000 => e
+                .aliev2000
+                .validate()
+                .map_err(|m| param_error("electro.aliev2000", &m))?,
         }
         for (k, p) in self.pacemakers.iter().enumerate() {
             let key = |f: &str| format!("pacemaker[{k}].{f}");

@@ -342,7 +342,7 @@ pub(crate) fn hh1952_cv_with(dz: f64, dt: f64, extra: &[&str]) -> Result<f64, St
     let scn = scn.resolved().map_err(|e| e.to_string())?;
     let surf = scn.reference_surface().map_err(|e| e.to_string())?;
     let mut tissue = scn.tissue(&surf, &surf.x).map_err(|e| e.to_string())?;
-    let probes = scn.probe_nodes(&surf).map_err(|e| e.to_string())?;
+    let probes = scn.probe_sites(&surf).map_err(|e| e.to_string())?;
     let t_end = scn.time.t_end_s * crate::units::SECOND;
     while tissue.time() < t_end - 1e-9 {
         tissue.step().map_err(|e| e.to_string())?;
@@ -352,7 +352,8 @@ pub(crate) fn hh1952_cv_with(dz: f64, dt: f64, extra: &[&str]) -> Result<f64, St
             .iter()
             .find(|p| p.0 == name)
             .ok_or(format!("no probe {name}"))?
-            .1;
+            .1
+            .electrical;
         let a = tissue.layers()[0].activation_times()[k];
         if a.is_nan() {
             Err(format!("probe {name} never activated"))
@@ -432,6 +433,53 @@ pub(super) fn nonlocal_fft(case: &str) -> Result<Vec<Check>, String> {
             "max |N ψ| > 0 (the remainder is not trivial)",
             1e-12,
             scale,
+        ),
+    ])
+}
+
+/// The slow-wave cell (`aliev2000`, the default ICC set): its frequency is the gastric one it
+/// was fitted to, its span is the independent integration's (scipy LSODA, rtol 1e-11:
+/// −72.950 … −22.050 mV), and its phase after ten cycles converges at second order in dt.
+pub(super) fn slow_wave_cell(case: &str) -> Result<Vec<Check>, String> {
+    use crate::electro::aliev2000::{Aliev2000, Aliev2000Params};
+    let m = Aliev2000::new(Aliev2000Params::default()).map_err(|e| e.to_string())?;
+    let run = |dt: f64| {
+        m.free_oscillation(dt, 12)
+            .ok_or(format!("no oscillation at dt {dt} ms"))
+    };
+    let o = run(1.0)?;
+    let phase = |dt: f64| run(dt).map(|o| o.after_ten_cycles_ms);
+    let (p40, p20, p10, p_ref) = (phase(40.0)?, phase(20.0)?, phase(10.0)?, phase(0.25)?);
+    let order = |a: f64, b: f64| ((a - p_ref).abs() / (b - p_ref).abs()).log2();
+    Ok(vec![
+        Check::abs(
+            case,
+            "frequency at dt 1 ms (cycles/min)",
+            2.83,
+            60_000.0 / o.period_ms,
+            0.005,
+        ),
+        Check::abs(case, "lowest φ of the cycle (mV)", -72.950, o.phi_min, 0.02),
+        Check::abs(
+            case,
+            "highest φ of the cycle (mV)",
+            -22.050,
+            o.phi_max,
+            0.02,
+        ),
+        Check::within(
+            case,
+            "observed order of the phase after ten cycles, dt 40 → 20 ms",
+            1.8,
+            2.2,
+            order(p40, p20),
+        ),
+        Check::within(
+            case,
+            "observed order of the phase after ten cycles, dt 20 → 10 ms",
+            1.8,
+            2.2,
+            order(p20, p10),
         ),
     ])
 }

@@ -149,6 +149,11 @@ pub const CASES: &[Case] = &[
         run: electro::section_5_2_cable,
     },
     Case {
+        name: "electro/slow-wave-cell",
+        what: "the aliev2000 ICC cell: 2.83 cycles/min, its span as scipy's, the period second order in dt",
+        run: electro::slow_wave_cell,
+    },
+    Case {
         name: "electro/nonlocal-fft",
         what: "the nonlocal term of eq 11 by FFT/DCT equals the direct O(N²) sum",
         run: electro::nonlocal_fft,

@@ -1,6 +1,6 @@
 //! Time traces at chosen nodes: `probes.csv` (and, with figures, `figures/probes.png`).
 
-use crate::model::{Model, Quantity};
+use crate::model::{Model, ProbeSite, Quantity};
 use crate::output::{write_atomic, OutputError};
 use crate::simulation::{Callback, Clock, Control, Done, End, Next, Schedule};
 use crate::state::{State, StateError};
@@ -31,16 +31,16 @@ impl ProbeTable {
         Some(self.rows.iter().map(|r| r[p * w + q]).collect())
     }
 
-    /// Record the model's probe quantities at `nodes` (one node per probe) at time `t_s`.
-    pub fn record<M: Model>(&mut self, model: &M, nodes: &[usize], t_s: f64) {
-        if nodes.is_empty() {
+    /// Record the model's probe quantities at `sites` (one per probe) at time `t_s`.
+    pub fn record<M: Model>(&mut self, model: &M, sites: &[ProbeSite], t_s: f64) {
+        if sites.is_empty() {
             return;
         }
         if self.quantities.is_empty() {
             self.quantities = model.probe_quantities();
         }
-        let mut row = Vec::with_capacity(nodes.len() * self.quantities.len());
-        model.probe_values(nodes, &mut row);
+        let mut row = Vec::with_capacity(sites.len() * self.quantities.len());
+        model.probe_values(sites, &mut row);
         self.t.push(t_s);
         self.rows.push(row);
     }
@@ -173,18 +173,18 @@ impl TracesFigure {
 /// schedule; rewrites `probes.csv` whenever `flush` is due and at the end.
 pub struct ProbeWriter {
     path: PathBuf,
-    nodes: Vec<usize>,
+    sites: Vec<ProbeSite>,
     table: ProbeTable,
     flush: Schedule,
     figure: Option<TracesFigure>,
 }
 
 impl ProbeWriter {
-    /// Probes `(name, node)` written to `out/probes.csv`, flushed on `flush`.
-    pub fn new(out: &Path, probes: &[(String, usize)], flush: Schedule) -> Self {
+    /// Probes `(name, site)` written to `out/probes.csv`, flushed on `flush`.
+    pub fn new(out: &Path, probes: &[(String, ProbeSite)], flush: Schedule) -> Self {
         Self {
             path: out.join("probes.csv"),
-            nodes: probes.iter().map(|p| p.1).collect(),
+            sites: probes.iter().map(|p| p.1).collect(),
             table: ProbeTable {
                 probes: probes.iter().map(|p| p.0.clone()).collect(),
                 ..Default::default()
@@ -206,7 +206,7 @@ impl ProbeWriter {
     }
 
     fn write(&self) -> Result<(), OutputError> {
-        if self.nodes.is_empty() {
+        if self.sites.is_empty() {
             return Ok(());
         }
         write_atomic(&self.path, self.table.to_csv().as_bytes())
@@ -223,7 +223,7 @@ impl ProbeWriter {
 impl<M: Model> Callback<M> for ProbeWriter {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
         self.table
-            .record(model, &self.nodes, units::to_seconds(clock.t));
+            .record(model, &self.sites, units::to_seconds(clock.t));
         let mut due = false;
         self.flush.poll(clock, |_| due = true);
         if due {
@@ -253,19 +253,19 @@ impl<M: Model> Callback<M> for ProbeWriter {
 /// Samples the model's probe quantities at the probe nodes into a table its owner shares (a
 /// run held in memory, [`crate::run::Live`]): at the start and on its schedule; no file.
 pub struct ProbeRecorder {
-    nodes: Vec<usize>,
+    sites: Vec<ProbeSite>,
     table: Arc<Mutex<ProbeTable>>,
 }
 
 impl ProbeRecorder {
-    /// Probes `(name, node)`, recorded into the table it returns beside itself.
-    pub fn new(probes: &[(String, usize)]) -> (Self, Arc<Mutex<ProbeTable>>) {
+    /// Probes `(name, site)`, recorded into the table it returns beside itself.
+    pub fn new(probes: &[(String, ProbeSite)]) -> (Self, Arc<Mutex<ProbeTable>>) {
         let table = Arc::new(Mutex::new(ProbeTable {
             probes: probes.iter().map(|p| p.0.clone()).collect(),
             ..Default::default()
         }));
         let rec = Self {
-            nodes: probes.iter().map(|p| p.1).collect(),
+            sites: probes.iter().map(|p| p.1).collect(),
             table: table.clone(),
         };
         (rec, table)
@@ -279,7 +279,7 @@ impl ProbeRecorder {
 impl<M: Model> Callback<M> for ProbeRecorder {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
         self.table()
-            .record(model, &self.nodes, units::to_seconds(clock.t));
+            .record(model, &self.sites, units::to_seconds(clock.t));
         Ok(Control::Continue)
     }
     fn resume(&mut self, model: &mut M, _clock: &Clock) -> Next {

@@ -1,6 +1,7 @@
 //! The schema of the electrical tables: `[electro]`, `[electro.circular]`,
 //! `[electro.longitudinal]`, the cell-model parameter tables, `[[pacemaker]]`, `[[probe]]`.
 
+use crate::electro::aliev2000::Aliev2000Params;
 use crate::electro::diffusion::{Conductivity, FibreDirection};
 use crate::electro::hh1952::Hh1952Params;
 use crate::electro::nagumo::NagumoParams;
@@ -18,6 +19,13 @@ pub enum CellKind {
     Hh1952,
     /// Nagumo bistable reaction.
     Nagumo,
+    /// The slow-wave cell of Aliev, Richards & Wikswo (2000).
+    Aliev2000,
+}
+
+impl CellKind {
+    /// The names of every cell model, as the scenario and `--model` spell them.
+    pub const NAMES: &'static str = "smooth-muscle, hh1952, nagumo, aliev2000";
 }
 
 /// `[electro.circular]` / `[electro.longitudinal]`: surface conductivities (mS, i.e. the
@@ -140,6 +148,8 @@ pub struct ElectroSpec {
     pub hh1952: Hh1952Params,
     /// Nagumo parameters.
     pub nagumo: NagumoParams,
+    /// Slow-wave cell parameters.
+    pub aliev2000: Aliev2000Params,
 }
 
 impl Default for ElectroSpec {
@@ -170,6 +180,7 @@ impl Default for ElectroSpec {
             smooth_muscle: SmoothMuscleParams::default(),
             hh1952: Hh1952Params::default(),
             nagumo: NagumoParams::default(),
+            aliev2000: Aliev2000Params::default(),
         }
     }
 }
@@ -178,13 +189,15 @@ impl Default for ElectroSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Location {
-    /// A region name: the node of the region nearest to the region's centroid.
+    /// A region name: the node of the region nearest to the region's centroid (on the grid
+    /// it is resolved on: the layers' for a pacemaker, each grid's for a probe).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub region: Option<String>,
-    /// `[angle from the θ = 0 line (deg), distance along (cm)]`: the nearest node.
+    /// `[angle from the θ = 0 line (deg), distance along (cm)]`: a pacemaker's centre is
+    /// this point itself ([`Location::point`]), a probe records at each grid's nearest node.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub at_deg_cm: Option<[f64; 2]>,
-    /// `[i, j]` grid indices.
+    /// `[i, j]` indices of the mechanics grid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub node: Option<[usize; 2]>,
 }
