@@ -93,6 +93,7 @@ fn draw_animation(
             let spec = MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 title: &panel.caption,
                 unit: "",
                 n1,

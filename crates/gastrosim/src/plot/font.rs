@@ -82,33 +82,117 @@ pub(crate) fn metrics() -> Option<&'static FontMetrics> {
     METRICS.get_or_init(|| FontMetrics::parse(FONT)).as_ref()
 }
 
-/// One placed glyph: the character, its pen position (px from the string
+/// Where a character sits: on the line, lowered (a subscript) or raised (a superscript).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Script {
+    Line,
+    Sub,
+    Sup,
+}
+
+impl Script {
+    /// Size of a script glyph relative to the line's.
+    const SCALE: f64 = 0.7;
+
+    /// Shift (px, positive down) of the glyph's baseline at font size `size`.
+    fn drop(self, size: f64) -> f64 {
+        match self {
+            Script::Line => 0.0,
+            Script::Sub => 0.22 * size,
+            Script::Sup => -0.30 * size,
+        }
+    }
+}
+
+/// A combining mark (U+0300–U+036F: the dot of λ̇) belongs to the letter before it.
+fn combining(c: char) -> bool {
+    ('\u{300}'..='\u{36F}').contains(&c)
+}
+
+/// The characters of `text` with where they sit. `_x` and `^x` after a symbol of one letter
+/// (`φ_l`, `T_c`, `λ̇_c`, `T^a_c`) or in brackets (`[Ca²⁺]_c`) lower or raise the run of
+/// letters and digits `x`, and the
+/// `_` or `^` is not drawn; anywhere else the text is drawn as written: an array name such as
+/// `phi_l` or `Tcur_c` (a symbol of more than one letter), and everything inside `[…]`.
+pub(crate) fn scripts(text: &str) -> Vec<(char, Script)> {
+    let chars: Vec<char> = text.chars().collect();
+    let mut out = Vec::with_capacity(chars.len());
+    let mut brackets = 0usize;
+    // Letters of the current word on the line (scripts and combining marks not counted).
+    let mut letters = 0usize;
+    let mut i = 0;
+    while i < chars.len() {
+        let c = chars[i];
+        let next_is_word = chars.get(i + 1).is_some_and(|n| n.is_alphanumeric());
+        // A symbol of one letter, or one in brackets of its own ([Ca²⁺]_c).
+        let symbol = letters == 1 || (i > 0 && chars[i - 1] == ']' && brackets == 0);
+        if (c == '_' || c == '^') && brackets == 0 && symbol && next_is_word {
+            let script = if c == '_' { Script::Sub } else { Script::Sup };
+            i += 1;
+            while i < chars.len() && (chars[i].is_alphanumeric() || combining(chars[i])) {
+                out.push((chars[i], script));
+                i += 1;
+            }
+            continue;
+        }
+        match c {
+            '[' => brackets += 1,
+            ']' => brackets = brackets.saturating_sub(1),
+            _ => {}
+        }
+        if c.is_alphanumeric() {
+            letters += 1;
+        } else if !combining(c) {
+            letters = 0;
+        }
+        out.push((c, Script::Line));
+        i += 1;
+    }
+    out
+}
+
+/// One placed glyph: the character, where it sits, its pen position (px from the string
 /// start) and its left side bearing rounded down to whole pixels.
 struct Placed {
     ch: char,
+    script: Script,
     pen: f64,
     lsb_px: i32,
 }
 
-/// Glyph positions and total advance width (px) of `text` at `size` px.
+/// The font size (px) of a script glyph at line size `size`: even, as `put_text` wants.
+fn script_size(size: f64) -> f64 {
+    ((size * Script::SCALE / 2.0).round() * 2.0).max(6.0)
+}
+
+/// Glyph positions and total advance width (px) of `text` at `size` px (subscripts and
+/// superscripts of [`scripts`] at [`script_size`]).
 fn layout(m: &FontMetrics, text: &str, size: f64) -> (Vec<Placed>, f64) {
-    let s = size / m.height_units;
     let mut pen = 0.0;
-    let mut prev: Option<GlyphId> = None;
+    let mut prev: Option<(GlyphId, Script)> = None;
     let mut out = Vec::with_capacity(text.len());
-    for ch in text.chars() {
+    for (ch, script) in scripts(text) {
+        let px = if script == Script::Line {
+            size
+        } else {
+            script_size(size)
+        };
+        let s = px / m.height_units;
         let g = m.glyph(ch);
-        if let Some(p) = prev {
-            pen += m.kern(p, g) * s;
+        if let Some((p, ps)) = prev {
+            if ps == script {
+                pen += m.kern(p, g) * s;
+            }
         }
         let (adv, lsb) = m.h_metrics(g);
         out.push(Placed {
             ch,
+            script,
             pen,
             lsb_px: (lsb * s).floor() as i32,
         });
         pen += adv * s;
-        prev = Some(g);
+        prev = Some((g, script));
     }
     (out, pen)
 }
@@ -191,19 +275,35 @@ pub(crate) fn put_text<DB: DrawingBackend>(
         Align::Center => -0.5 * width,
         Align::Right => -width,
     };
+    // A script glyph: the smaller style, its top placed so that its baseline sits at the
+    // line's baseline shifted by the script's drop.
+    let small_px = script_size(sz);
+    let small = text_style(small_px as u32, colour);
+    let small = if vertical {
+        small.transform(FontTransform::Rotate270)
+    } else {
+        small
+    };
     let mut buf = [0u8; 4];
     for p in glyphs {
         if p.ch.is_whitespace() {
             continue;
         }
         let off = (start + p.pen).round() as i32 + p.lsb_px;
+        // plotters puts a glyph's baseline ≈ size/2 below its anchor (as above): a smaller
+        // glyph at the line's anchor would sit higher by half the size difference.
+        let (style, down) = match p.script {
+            Script::Line => (&base, 0.0),
+            s => (&small, 0.5 * (sz - small_px) + s.drop(sz)),
+        };
+        let d = down.round() as i32;
         let pos = if vertical {
-            (perp, at.1 - off)
+            (perp + d, at.1 - off)
         } else {
-            (at.0 + off, perp)
+            (at.0 + off, perp + d)
         };
         let s: &str = p.ch.encode_utf8(&mut buf);
-        area.draw(&Text::new(s.to_string(), pos, base.clone()))
+        area.draw(&Text::new(s.to_string(), pos, style.clone()))
             .map_err(de)?;
     }
     Ok(())
@@ -212,6 +312,69 @@ pub(crate) fn put_text<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn marked(text: &str) -> String {
+        scripts(text)
+            .iter()
+            .map(|(c, s)| match s {
+                Script::Line => c.to_string(),
+                Script::Sub => format!("<{c}>"),
+                Script::Sup => format!("^{c}^"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn one_letter_symbols_take_subscripts_and_names_stay_as_written() {
+        assert_eq!(marked("φ_l [phi_l]"), "φ<l> [phi_l]");
+        assert_eq!(
+            marked("Total force T_c (per reference length)"),
+            "Total force T<c> (per reference length)"
+        );
+        assert_eq!(
+            marked("Active force T^a_c (circular layer)"),
+            "Active force T^a^<c> (circular layer)"
+        );
+        assert_eq!(
+            marked("Viscous part k λ\u{307}_c of T_c"),
+            "Viscous part k λ\u{307}<c> of T<c>"
+        );
+        assert_eq!(
+            marked("Tcur_c lambda_c [Ta_c] Ca²⁺ a_"),
+            "Tcur_c lambda_c [Ta_c] Ca²⁺ a_"
+        );
+        assert_eq!(marked("[Ca²⁺]_c (µM)"), "[Ca²⁺]<c> (µM)");
+        // A script is smaller and lowered or raised, so the text is narrower.
+        let m = metrics().unwrap();
+        let (g, w) = layout(m, "T_c", 16.0);
+        assert_eq!(g.len(), 2);
+        assert_eq!((g[0].script, g[1].script), (Script::Line, Script::Sub));
+        assert!(w - g[1].pen < 0.8 * text_width("c", 16), "{w}");
+        assert!(Script::Sub.drop(16.0) > 0.0 && Script::Sup.drop(16.0) < 0.0);
+    }
+
+    #[test]
+    fn a_subscript_is_drawn_below_the_line() {
+        // The ink of "c" in "T_c" reaches lower than that of "Tc".
+        let lowest = |text: &str| {
+            let mut buf = vec![255u8; 80 * 40 * 3];
+            {
+                let area = BitMapBackend::with_buffer(&mut buf, (80, 40)).into_drawing_area();
+                ensure_font().unwrap();
+                put_text(&area, text, (10, 20), 20, BLACK, Align::Left, false).unwrap();
+            }
+            (0..40)
+                .rev()
+                .find(|&y| (0..80).any(|x| buf[(y * 80 + x) * 3] < 128))
+                .unwrap()
+        };
+        assert!(
+            lowest("T_c") > lowest("Tc") + 2,
+            "{} {}",
+            lowest("T_c"),
+            lowest("Tc")
+        );
+    }
 
     #[test]
     fn font_metrics_match_plotters() {
@@ -230,7 +393,7 @@ mod tests {
         let area = BitMapBackend::with_buffer(&mut buf, (300, 40)).into_drawing_area();
         for text in [
             "angle from greater curvature (deg)",
-            "T_c (mN/cm)",
+            "Tcur_c (mN/cm)",
             "AVATAR 0.125",
         ] {
             let (pw, _) = area

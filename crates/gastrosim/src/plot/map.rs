@@ -96,6 +96,44 @@ pub struct MapSpec<'a> {
     /// Points to mark on the map (pacemakers, probes), drawn over the colours with their
     /// labels.
     pub markers: &'a [Marker],
+    /// What a non-finite value means, for the legend of the grey nodes (e.g. "not
+    /// activated" for an activation time); `None`: "NaN / inf".
+    pub missing: Option<&'a str>,
+}
+
+/// The box `[x0, y0, x1, y1]` (px) of a marker's label of half-size `half` beside the marker
+/// at `at`, inside `bounds` (`[left, top, right, bottom]` of the map): the first of above
+/// right, below right, above left, below left, right and left that overlaps none of `taken`
+/// (the first if each does).
+pub(crate) fn place_label(
+    at: (i32, i32),
+    half: (i32, i32),
+    bounds: [i32; 4],
+    taken: &[[i32; 4]],
+) -> [i32; 4] {
+    let ((px, py), (hw, hh), [l, t, r, b]) = (at, half, bounds);
+    let boxed = |cx: i32, cy: i32| {
+        let cx = cx.min(r - hw - 2).max(l + hw + 1);
+        let cy = cy.min(b - hh - 2).max(t + hh + 1);
+        [cx - hw, cy - hh, cx + hw, cy + hh]
+    };
+    let (right, left) = (px + 6 + hw, px - 6 - hw);
+    let (above, below) = (py - 12 - hh, py + 12 + hh);
+    let candidates = [
+        boxed(right, above),
+        boxed(right, below),
+        boxed(left, above),
+        boxed(left, below),
+        boxed(px + 12 + hw, py),
+        boxed(px - 12 - hw, py),
+    ];
+    let overlaps =
+        |a: &[i32; 4], o: &[i32; 4]| a[0] < o[2] && o[0] < a[2] && a[1] < o[3] && o[1] < a[3];
+    candidates
+        .iter()
+        .find(|c| !taken.iter().any(|o| overlaps(c, o)))
+        .copied()
+        .unwrap_or(candidates[0])
 }
 
 /// A point marked on a map.
@@ -514,7 +552,10 @@ fn draw_map(
         None => summary += "   ·   no finite values",
     }
     if n_bad > 0 {
-        summary += &format!("   ·   {n_bad} non-finite (grey)");
+        summary += &format!(
+            "   ·   {n_bad} {} (grey)",
+            spec.missing.unwrap_or("non-finite")
+        );
     }
     if flat {
         summary += "   ·   flat (varies by < 0.1 %): colours over ±1 % of the mean";
@@ -589,6 +630,9 @@ fn draw_map(
         true,
     )?;
 
+    // The boxes of the labels drawn so far (region names, then markers), which a marker's
+    // label keeps clear of.
+    let mut taken: Vec<[i32; 4]> = Vec::new();
     // ---- region labels (duplicated at both edges when on the seam)
     for (name, xs1, ys2) in region_labels(g, spec) {
         let half_w = (text_width(&name, 12) / 2.0).ceil() as i32 + 4;
@@ -601,8 +645,10 @@ fn draw_map(
             spots = vec![xmin, xmax];
         }
         for sx in spots {
+            let rect = [sx - half_w, py - half_h, sx + half_w, py + half_h];
+            taken.push(rect);
             root.draw(&Rectangle::new(
-                [(sx - half_w, py - half_h), (sx + half_w, py + half_h)],
+                [(rect[0], rect[1]), (rect[2], rect[3])],
                 WHITE.mix(0.78).filled(),
             ))
             .map_err(de)?;
@@ -633,17 +679,18 @@ fn draw_map(
             root.draw(&Circle::new((px, py), 5, BLACK.stroke_width(1)))
                 .map_err(de)?;
         }
-        // The label above the marker (clear of the region names, which sit on the
-        // regions' centroids), inside the map.
+        // The label beside the marker, clear of the region names and of the other
+        // markers' labels where the map leaves room, inside the map.
         let half_w = (text_width(&m.label, 12) / 2.0).ceil() as i32 + 3;
-        let lx = (px + 6 + half_w).min(r - half_w - 2).max(l + half_w + 1);
-        let ly = (py - 20).max(t + 9);
+        let rect = place_label((px, py), (half_w, 8), [l, t, r, b], &taken);
+        taken.push(rect);
         root.draw(&Rectangle::new(
-            [(lx - half_w, ly - 8), (lx + half_w, ly + 8)],
+            [(rect[0], rect[1]), (rect[2], rect[3])],
             WHITE.mix(0.9).filled(),
         ))
         .map_err(de)?;
-        put_text(&root, &m.label, (lx, ly), 12, BLACK, Align::Center, false)?;
+        let centre = ((rect[0] + rect[2]) / 2, (rect[1] + rect[3]) / 2);
+        put_text(&root, &m.label, centre, 12, BLACK, Align::Center, false)?;
     }
 
     // ---- colour bar (a legend of the classes for a map of classes)
@@ -677,7 +724,7 @@ fn draw_map(
             rgb(NAN_RGB).filled(),
         ))
         .map_err(de)?;
-        swatch_label(&root, (bx0, ly), "NaN / inf")?;
+        swatch_label(&root, (bx0, ly), spec.missing.unwrap_or("NaN / inf"))?;
         ly += 24;
     }
     if spec.mask.is_some_and(|m| m.iter().any(|&f| f)) {
@@ -705,6 +752,24 @@ fn draw_map(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_marker_label_keeps_clear_of_the_labels_already_drawn() {
+        let bounds = [0, 0, 400, 300];
+        // Nothing in the way: above right of the marker.
+        let free = place_label((100, 150), (30, 8), bounds, &[]);
+        assert_eq!(free, [106, 122, 166, 138]);
+        // A region name there: below right instead, and that box overlaps nothing.
+        let region = [80, 120, 200, 140];
+        let moved = place_label((100, 150), (30, 8), bounds, &[region]);
+        assert_eq!(moved, [106, 162, 166, 178]);
+        // Against the top edge the box stays inside the map.
+        let top = place_label((100, 5), (30, 8), bounds, &[]);
+        assert!(top[1] >= 0 && top[3] <= 300, "{top:?}");
+        // Boxed in on every side: the first place (overlapping) rather than none.
+        let all = [[0, 0, 400, 300]];
+        assert_eq!(place_label((100, 150), (30, 8), bounds, &all), free);
+    }
     use crate::plot::colour::luminance;
     use crate::plot::test_util::{out_dir, png_size};
     use crate::plot::traces::{write_traces_png, PanelSpec, Series};
@@ -766,6 +831,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 title: "Synthetic field cos(angle) * along",
                 unit: "mN/cm",
                 n1: self.n1,
@@ -806,6 +872,7 @@ mod tests {
         MapSpec {
             classes: None,
             markers: &[],
+            missing: None,
             title: "t",
             unit: "1",
             n1: s1.len(),
@@ -938,6 +1005,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 values: short,
                 ..syn.spec()
             },
@@ -947,6 +1015,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 s1: &syn.s1[..11],
                 ..syn.spec()
             },
@@ -956,6 +1025,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 n1: 2,
                 ..syn.spec()
             },
@@ -965,6 +1035,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 n2: 1,
                 ..syn.spec()
             },
@@ -974,6 +1045,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 mask: Some(&syn.mask[1..]),
                 ..syn.spec()
             },
@@ -984,6 +1056,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 regions: ids,
                 ..syn.spec()
             },
@@ -993,6 +1066,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 range: Some((2.0, 1.0)),
                 ..syn.spec()
             },
@@ -1004,6 +1078,7 @@ mod tests {
             MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 s1: &s1,
                 ..syn.spec()
             },
@@ -1051,6 +1126,7 @@ mod tests {
             &MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 values: &all_nan,
                 ..syn.spec()
             },
@@ -1065,6 +1141,7 @@ mod tests {
             &MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 values: &constant,
                 s2: &s2rev,
                 regions: None,
@@ -1079,6 +1156,7 @@ mod tests {
             &MapSpec {
                 classes: None,
                 markers: &[],
+                missing: None,
                 range: Some((0.0, 0.0)),
                 ..syn.spec()
             },

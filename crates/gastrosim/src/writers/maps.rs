@@ -61,6 +61,11 @@ pub fn at_time(t_s: f64) -> String {
 #[cfg(feature = "plots")]
 const FLAGS: &[(&str, &[&str])] = &[("wrinkled", &["taut (0)", "wrinkled (1)"])];
 
+/// The fields whose non-finite values mean something, with what they mean (an activation
+/// time is NaN where the layer never activated).
+#[cfg(feature = "plots")]
+const MISSING: &[(&str, &str)] = &[("act_c", "not activated"), ("act_l", "not activated")];
+
 /// The open-surface envelope map of field `f` on `surf`, with its regions.
 #[cfg(feature = "plots")]
 pub(crate) fn envelope_spec<'a>(
@@ -89,6 +94,10 @@ pub(crate) fn envelope_spec<'a>(
         range,
         mask,
         markers,
+        missing: MISSING
+            .iter()
+            .find(|(name, _)| *name == f.name)
+            .map(|(_, what)| *what),
     }
 }
 
@@ -170,5 +179,31 @@ impl<M: Model> Callback<M> for MapsWriter {
             )?;
         }
         Ok(())
+    }
+}
+
+#[cfg(all(test, feature = "plots"))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_activation_map_says_not_activated_for_its_grey_nodes() {
+        let scn = crate::scenario::Scenario::builtin("cylinder", &[]).unwrap();
+        let surf = scn.reference_surface().unwrap();
+        let field = |name: &'static str| Field {
+            name,
+            title: "t",
+            unit: "s",
+            values: vec![f64::NAN; surf.grid.nodes()],
+        };
+        let (act, t) = (field("act_c"), field("T_c"));
+        let spec = envelope_spec(&surf, "t", &act, None, None, &[]);
+        assert_eq!(spec.missing, Some("not activated"));
+        assert_eq!(envelope_spec(&surf, "t", &t, None, None, &[]).missing, None);
+        // And the map draws with it.
+        let dir = std::env::temp_dir().join(format!("gastrosim-missing-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        crate::plot::write_map_png(&dir.join("act_c.png"), &spec).unwrap();
+        std::fs::remove_dir_all(&dir).ok();
     }
 }
