@@ -5,6 +5,10 @@
     cargo run --release -- run --out results      # the default scenario
     python3 scripts/paper_comparison.py results
 
+    # the docs-drift check: every row of docs/paper-comparison.md's first two tables that a
+    # run of this length determines must read as this run gives it (exit 1 otherwise)
+    python3 scripts/paper_comparison.py --check docs/paper-comparison.md results
+
     # the same numbers at several resolutions (coarse to fine), with the relative change
     # between the two finest and, with three levels, the observed order and the GCI of the
     # finest (Celik et al. 2008): how far the comparison is from converged
@@ -255,7 +259,55 @@ def refinement(cells, h):
     return f"{g:.1f} % ({b})", order
 
 
+def needs_s(section, quantity):
+    """The simulated time (s) a row needs: the inflated state (§5.1, the claims on it) needs
+    none, the rows at 0.8 s need 0.8 s, the rows over the run, at its end or at 5.6 s the
+    whole default run (infinite here: only a run as long as the documented one checks
+    them)."""
+    if section == "5.1" or quantity.startswith(("circular forces exceed", "the lesser-curvature body", "compression / wrinkles")):
+        return 0.0
+    if "at 0.8 s" in quantity or quantity.startswith("time for the circular wave to cover half"):
+        return 0.8
+    return math.inf
+
+
+def check(doc_path, out):
+    """The docs-drift check: each row of the doc's side-by-side and claims tables that the run
+    `out` determines (its length covers the row's `needs_s`; the documented default run is
+    6 s) must be in the doc exactly as this run writes it. Prints what differs; returns the
+    number of differing rows."""
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    if summary["status"] != "complete":
+        print(f"{out}: the run is {summary['status']}, not complete: nothing to check against")
+        return 1
+    lines, q, _, _ = main(out)
+    t_end = summary["t_end_s"]
+    t_doc = 6.0
+    doc = open(doc_path).read().splitlines()
+    bad, checked, skipped = 0, 0, 0
+    rows = [(r[0], r[1], "| " + " | ".join(r) + " |") for r in lines]
+    rows += [("claim", line.split(" | ")[0].lstrip("| "), line) for line in q]
+    for section, quantity, line in rows:
+        need = needs_s(section if section != "claim" else "", quantity)
+        if need > t_end + 1e-9 and not t_end >= t_doc - 1e-6:
+            skipped += 1
+            continue
+        checked += 1
+        if line in doc:
+            continue
+        bad += 1
+        key = f"| {section} | {quantity} |" if section != "claim" else f"| {quantity} |"
+        found = [d for d in doc if d.startswith(key)]
+        print(f"drift: {doc_path} says\n  {found[0] if found else '(no such row)'}\nthe run ({out}, t = {t_end} s) gives\n  {line}")
+    print(f"{checked} rows checked against {out} (t = {t_end} s), {skipped} need a longer run, {bad} differ")
+    return bad
+
+
 def cli(outs):
+    if outs and outs[0] == "--check":
+        if len(outs) != 3:
+            sys.exit("usage: paper_comparison.py --check DOC RUN")
+        sys.exit(1 if check(outs[1], outs[2]) else 0)
     runs = [main(o) for o in outs]
     if len(runs) == 1:
         lines, q, foot, _ = runs[0]
