@@ -1,8 +1,9 @@
 //! The two-variable slow-wave model of Aliev, Richards & Wikswo (2000, J Theor Biol 204:21–28,
 //! "A simple nonlinear model of electrical activity in the intestine"), in the units of the
 //! project: a cubic (Nagumo/FitzHugh-type) fast variable for the membrane potential and one
-//! slow recovery variable. With `beta` inside the excitable range the cell is an oscillator
-//! (an ICC pacemaker); with `beta = 0` it is excitable (a smooth-muscle cell that follows).
+//! slow recovery variable. With `beta = 0.5` its fixed point is unstable and the cell is an
+//! oscillator (an ICC pacemaker); with `beta = 0` it is excitable (a smooth-muscle cell that
+//! follows).
 //!
 //! # Equations (as implemented; `docs/model.md`, "The slow-wave cell")
 //!
@@ -22,8 +23,9 @@
 //!
 //! A Strang splitting: half a step of v with u frozen (exact: v relaxes linearly to
 //! `gamma (u − beta)` at the rate `epsilon/T`), a full explicit-midpoint step of u with v
-//! frozen, and the second half step of v with the new u. Second order in dt (measured in the
-//! tests); the midpoint step is stable for `k dt / T ≲ 1`.
+//! frozen, and the second half step of v with the new u. Second order in dt (the verify case
+//! `electro/slow-wave-cell` and the tests measure it); the midpoint step is stable for
+//! `k dt / T ≲ 1`.
 
 use super::cell::{CellModel, MAX_CURRENTS, MAX_STATE};
 use crate::params::{Checks, ParamErrors};
@@ -321,8 +323,9 @@ impl CellModel for Aliev2000 {
     fn c_m(&self) -> f64 {
         self.p.c_m
     }
-    /// A twentieth of the fast time `T/k`: the midpoint step's accuracy limit on the
-    /// upstroke (0.1 % of the period at this step; tests).
+    /// A twentieth of the fast time `T/k` (16 ms for the default cell), well inside the
+    /// midpoint step's stability (`k dt / T ≲ 1`): at 20 ms the default cell's period is
+    /// within 0.05 ms (2e-6) of its dt → 0 value, its phase after ten cycles within 0.5 ms.
     fn dt_max_hint(&self) -> f64 {
         0.05 * self.p.time_unit_ms / self.p.k
     }
