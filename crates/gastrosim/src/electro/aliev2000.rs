@@ -246,24 +246,31 @@ impl Aliev2000 {
         let t_end = cycles as f64 * 60_000.0 / 2.83;
         let n = (t_end / dt).ceil() as usize;
         let mut up: Vec<f64> = Vec::new();
-        let mut trace: Vec<(f64, f64)> = Vec::with_capacity(n);
+        // The extremes of φ between successive crossings: `cycle[c]` over the samples taken
+        // after the c-th crossing (and before the next), so no trace is kept.
+        let mut cycle: Vec<(f64, f64)> = vec![(f64::MAX, f64::MIN)];
         for s in 0..n {
             let before = y[0];
             self.step(&mut y, dt, 0.0);
             let t = (s + 1) as f64 * dt;
             if before < level && y[0] >= level {
                 up.push(t - dt + dt * (level - before) / (y[0] - before));
+                cycle.push((f64::MAX, f64::MIN));
             }
-            trace.push((t, y[0]));
+            let last = cycle.len() - 1;
+            cycle[last] = (cycle[last].0.min(y[0]), cycle[last].1.max(y[0]));
         }
-        if up.len() < 11 {
+        let k = up.len();
+        if k < 11 {
             return None;
         }
-        let (t0, t1) = (up[up.len() - 5], up[up.len() - 1]);
-        let span = trace.iter().filter(|(t, _)| *t >= t0 && *t <= t1);
-        let (lo, hi) = span.fold((f64::MAX, f64::MIN), |(lo, hi), (_, v)| {
-            (lo.min(*v), hi.max(*v))
-        });
+        let (t0, t1) = (up[k - 5], up[k - 1]);
+        // The four cycles from crossing k − 5 to crossing k − 1.
+        let (lo, hi) = cycle[k - 4..k]
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), c| {
+                (lo.min(c.0), hi.max(c.1))
+            });
         Some(Oscillation {
             period_ms: (t1 - t0) / 4.0,
             phi_min: lo,

@@ -404,16 +404,16 @@ pub fn electro_summary(
     let mut probe_summary = BTreeMap::new();
     for (probe, site) in probes {
         let (i, j) = mechanics.ij(site.node);
-        let k = &site.electrical;
+        let k = site.electrical;
         let electrical_node = (g != mechanics).then(|| {
-            let (i, j) = g.ij(*k);
+            let (i, j) = g.ij(k);
             [i, j]
         });
         let activation_s = tissue
             .layers()
             .iter()
             .map(|l| {
-                let a = l.activation_times()[*k];
+                let a = l.activation_times()[k];
                 (name(l), (!a.is_nan()).then(|| units::to_seconds(a)))
             })
             .collect();
@@ -422,7 +422,7 @@ pub fn electro_summary(
             ProbeSummary {
                 node: [i, j],
                 electrical_node,
-                region: surf.region_names[surf.region[*k] as usize].clone(),
+                region: surf.region_names[surf.region[k] as usize].clone(),
                 activation_s,
             },
         );
