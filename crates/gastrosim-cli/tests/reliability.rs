@@ -200,11 +200,12 @@ fn interrupted_and_killed_runs_resume_to_the_bitwise_same_outputs() {
     faults_resume_bitwise(1);
 }
 
-/// The same at more random points (release-mode target).
+/// The same at more random points (release-mode target; 2 per signal keeps CI within its
+/// budget, and each CI run draws new points).
 #[test]
 #[ignore]
 fn interrupted_and_killed_runs_resume_bitwise_at_many_points() {
-    faults_resume_bitwise(4);
+    faults_resume_bitwise(2);
 }
 
 #[test]

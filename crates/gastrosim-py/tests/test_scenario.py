@@ -12,7 +12,7 @@ def test_the_builtins_are_listed_and_read():
     names = gastrosim.scenarios()
     assert list(names) == [
         "electromechanical", "inflation", "cylinder", "cable-hh1952", "waves",
-        "slow-waves", "slow-waves-ectopic", "slow-waves-block",
+        "slow-waves", "slow-waves-ectopic", "slow-waves-block", "slow-waves-depletion",
     ]
     for name, description in names.items():
         s = gastrosim.Scenario.builtin(name)

@@ -203,3 +203,15 @@ def test_verify_returns_the_checks():
     assert {"case", "quantity", "expected", "obtained", "error", "tolerance"} <= set(checks[0])
     with pytest.raises(gastrosim.ScenarioError, match="matches no case"):
         gastrosim.verify("nothing-like-this")
+
+
+def test_a_live_run_refuses_electrode_arrays_that_it_would_not_record(tmp_path):
+    s = scenario("slow-waves", ["grid.around=16", "grid.along=16", "time.t_end_s=1.0"])
+    with pytest.raises(gastrosim.ScenarioError, match="electrodes"):
+        gastrosim.Simulation(s)
+    # gastrosim.run records them: electrograms/<array>.csv and summary.json.
+    got = gastrosim.run(s, tmp_path / "run")
+    assert got["status"] == "complete"
+    assert set(got["electro"]["electrodes"]) == {"pacemaker", "corpus", "antrum"}
+    head = open(tmp_path / "run" / "electrograms" / "corpus.csv").readline()
+    assert head.startswith("t (s),corpus.r1c1 (mV),")

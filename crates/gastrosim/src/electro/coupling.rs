@@ -29,6 +29,8 @@ pub struct LayerCoupling {
     propagators: Vec<(f64, Vec<f64>)>,
     /// φ of every layer at the start of a sub-step, layer-major.
     scratch: Vec<f64>,
+    /// Nodes without coupling (true), where a layer of the links is absent; empty: none.
+    cut: Vec<bool>,
 }
 
 impl LayerCoupling {
@@ -48,7 +50,25 @@ impl LayerCoupling {
             generator,
             propagators: Vec::new(),
             scratch: Vec::new(),
+            cut: Vec::new(),
         }
+    }
+
+    /// Cut the coupling at `nodes` of grids of `n_nodes` nodes: there the layers exchange
+    /// no current (a node where a coupled layer is absent).
+    pub fn with_cut(mut self, n_nodes: usize, nodes: &[usize]) -> Self {
+        if !nodes.is_empty() {
+            self.cut.resize(n_nodes, false);
+            for &k in nodes {
+                self.cut[k] = true;
+            }
+        }
+        self
+    }
+
+    /// The nodes without coupling (true), empty when there are none.
+    pub fn cut(&self) -> &[bool] {
+        &self.cut
     }
 
     /// The generator `A` (1/ms), row-major.
@@ -84,13 +104,16 @@ impl LayerCoupling {
         for (a, p) in phis.iter().enumerate() {
             self.scratch[a * nodes..(a + 1) * nodes].copy_from_slice(p);
         }
-        let (e, old) = (&self.propagators[k].1, &self.scratch);
+        let (e, old, cut) = (&self.propagators[k].1, &self.scratch, &self.cut);
         for (a, p) in phis.iter_mut().enumerate() {
             let row = &e[a * n..(a + 1) * n];
             if row.iter().enumerate().all(|(b, &v)| v == f64::from(a == b)) {
                 continue;
             }
             p.par_iter_mut().enumerate().for_each(|(i, x)| {
+                if !cut.is_empty() && cut[i] {
+                    return;
+                }
                 let mut s = 0.0;
                 for (b, &w) in row.iter().enumerate() {
                     s += w * old[b * nodes + i];
@@ -176,6 +199,15 @@ mod tests {
             );
         }
         assert_eq!(z, vec![5.0, 6.0, 7.0]);
+        // Cut at node 1: it keeps its potentials, the others relax as before.
+        let mut c = LayerCoupling::new(&[ca, cb], &[(0, 1, g)]).with_cut(3, &[1]);
+        c.prepare(h);
+        let (mut a, mut b) = (a0.clone(), b0.clone());
+        c.apply(h, &mut [&mut a, &mut b]);
+        assert_eq!((a[1], b[1]), (a0[1], b0[1]));
+        let d = (a0[0] - b0[0]) * (-rate * h).exp();
+        assert!((a[0] - b[0] - d).abs() < 1e-12);
+        assert_eq!(c.cut(), &[false, true, false]);
     }
 
     /// The ICC linked to two muscle layers (a path c – icc – l): E(h) E(h) = E(2h), rows sum

@@ -70,9 +70,11 @@ impl SurfaceDiffusion {
         op
     }
 
-    /// Assemble with the conductivity scaled per node by `node_factor` (> 0, one per node):
+    /// Assemble with the conductivity scaled per node by `node_factor` (≥ 0, one per node):
     /// each cell's conductivity × the mean factor of its four nodes, so that the operator
-    /// stays symmetric and conservative (a region's own conductivity).
+    /// stays symmetric and conservative (a region's own conductivity). A node of factor 0
+    /// is absent: every cell around it has factor 0, so no current reaches it and the
+    /// tissue around it ends there with no flux.
     pub fn with_node_factors(
         grid: Grid,
         x: &[V3],
@@ -84,10 +86,17 @@ impl SurfaceDiffusion {
             .map(|c| {
                 let (i, j) = (c % n1, c / n1);
                 let i1 = (i + 1) % n1;
-                0.25 * (node_factor[grid.idx(i, j)]
-                    + node_factor[grid.idx(i1, j)]
-                    + node_factor[grid.idx(i, j + 1)]
-                    + node_factor[grid.idx(i1, j + 1)])
+                let f = [
+                    node_factor[grid.idx(i, j)],
+                    node_factor[grid.idx(i1, j)],
+                    node_factor[grid.idx(i, j + 1)],
+                    node_factor[grid.idx(i1, j + 1)],
+                ];
+                if f.contains(&0.0) {
+                    0.0
+                } else {
+                    0.25 * (f[0] + f[1] + f[2] + f[3])
+                }
             })
             .collect();
         Self::assembled(grid, x, sigma, factor)
@@ -355,6 +364,52 @@ mod tests {
             orders.iter().all(|o| (1.8..2.3).contains(o)),
             "{errs:?} {orders:?}"
         );
+    }
+
+    /// Nodes of factor 0 are absent: no current reaches them, their potential drives no
+    /// current anywhere, and the rest stays conservative.
+    #[test]
+    fn nodes_of_factor_zero_are_cut_out_of_the_operator() {
+        let g = Grid::new(16, 21);
+        let x = Cylinder::new(1.0, 6.0).surface(g).unwrap().x;
+        let sigma = Conductivity {
+            fibre: FibreDirection::Along,
+            along: 0.7,
+            across: 0.2,
+        };
+        let absent = |k: usize| {
+            let (i, j) = g.ij(k);
+            (3..7).contains(&i) && (8..12).contains(&j)
+        };
+        let nf: Vec<f64> = (0..g.nodes())
+            .map(|k| {
+                if absent(k) {
+                    0.0
+                } else {
+                    1.0 + 0.1 * (k % 3) as f64
+                }
+            })
+            .collect();
+        let op = SurfaceDiffusion::with_node_factors(g, &x, sigma, &nf);
+        let phi: Vec<f64> = (0..g.nodes()).map(|k| (k as f64 * 0.7).sin()).collect();
+        let mut out = vec![0.0; g.nodes()];
+        op.apply(&phi, &mut out);
+        let mut moved = phi.clone();
+        for (k, p) in moved.iter_mut().enumerate() {
+            if absent(k) {
+                *p += 40.0;
+            }
+        }
+        let mut out2 = vec![0.0; g.nodes()];
+        op.apply(&moved, &mut out2);
+        assert_eq!(out, out2, "an absent node's potential drove a current");
+        for k in (0..g.nodes()).filter(|&k| absent(k)) {
+            assert_eq!(out[k], 0.0, "current reached absent node {k}");
+        }
+        let total: f64 = out.iter().zip(op.areas()).map(|(o, a)| o * a).sum();
+        assert!(total.abs() < 1e-12, "charge {total}");
+        // Present nodes next to the hole still exchange current with each other.
+        assert!((0..g.nodes()).any(|k| !absent(k) && out[k] != 0.0));
     }
 
     #[test]

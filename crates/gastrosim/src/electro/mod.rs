@@ -7,6 +7,7 @@ pub mod cable;
 pub mod cell;
 pub mod coupling;
 pub mod diffusion;
+pub mod extracellular;
 pub mod hh1952;
 pub mod implicit;
 pub mod lut;

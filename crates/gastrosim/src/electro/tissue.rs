@@ -253,7 +253,7 @@ pub struct Layer<M: CellModel> {
     /// The rate factor of the cell kinetics per node (1 when empty): a node with factor r
     /// advances its cell by `r·dt` per step, with the applied current divided by r — every
     /// rate of its kinetics × r, an exact rescaling of its time (an oscillating cell's
-    /// intrinsic frequency × r).
+    /// intrinsic frequency × r). Factor 0 marks an absent node: its cell does not step.
     rate: Vec<f64>,
     other: Vec<f64>,
     prop: Propagation,
@@ -337,8 +337,9 @@ impl<M: CellModel> Layer<M> {
     pub fn latest_period(&self, k: usize) -> Option<f64> {
         (self.count[k] >= 2).then(|| self.last[k] - self.before_last[k])
     }
-    /// Set the rate factor of the cell kinetics (> 0, validated by the caller) at `nodes`;
-    /// the others keep theirs (1 by default).
+    /// Set the rate factor of the cell kinetics (> 0, validated by the caller; 0 for a node
+    /// where the layer is absent, whose cell then keeps its state) at `nodes`; the others
+    /// keep theirs (1 by default).
     pub fn set_rate(&mut self, nodes: &[usize], rate: f64) {
         if self.rate.is_empty() {
             self.rate = vec![1.0; self.grid.nodes()];
@@ -370,6 +371,11 @@ impl<M: CellModel> Layer<M> {
     /// Apply the propagation operator: `out = I_m(φ)` (µA/cm²).
     pub fn transmembrane_current(&mut self, phi: &[f64], out: &mut [f64]) {
         self.prop.apply(phi, out);
+    }
+    /// The propagation operator on the layer's own φ: `out = I_m(φ)` (µA/cm²), the net
+    /// outward membrane current but for what the other layers' coupling brings.
+    pub fn membrane_current(&mut self, out: &mut [f64]) {
+        self.prop.apply(&self.phi, out);
     }
 
     /// The values of state variable `v` (0 = φ) at every node (a copy, for outputs).
@@ -458,6 +464,8 @@ impl<M: CellModel> Layer<M> {
         let h = |k: usize| {
             if rate.is_empty() {
                 (dt, stim[k])
+            } else if rate[k] == 0.0 {
+                (0.0, 0.0)
             } else {
                 (dt * rate[k], stim[k] / rate[k])
             }
@@ -471,6 +479,9 @@ impl<M: CellModel> Layer<M> {
                     y[v] = oth[(v - 1) * n1 + i];
                 }
                 let (dt, i_stim) = h(i + n1 * j);
+                if dt == 0.0 {
+                    continue; // an absent node (rate 0) keeps its state
+                }
                 if adjoint {
                     model.step_adjoint(&mut y, dt, i_stim);
                 } else {
@@ -491,6 +502,9 @@ impl<M: CellModel> Layer<M> {
                         let mut y = [0.0; MAX_STATE];
                         y[0] = *p;
                         let (dt, i_stim) = h(i + n1 * j);
+                        if dt == 0.0 {
+                            continue;
+                        }
                         if adjoint {
                             model.step_adjoint(&mut y, dt, i_stim);
                         } else {
@@ -870,9 +884,30 @@ impl<M: CellModel> Tissue<M> {
         self.coupling = Some(c);
         self
     }
+    /// Cut the coupling at `nodes` (where a coupled layer is absent): there the layers
+    /// exchange no current ([`LayerCoupling::with_cut`]). Call after [`Self::with_coupling`].
+    pub fn with_uncoupled_nodes(mut self, nodes: &[usize]) -> Self {
+        let n = self.layers.first().map_or(0, |l| l.grid.nodes());
+        self.coupling = self.coupling.map(|c| c.with_cut(n, nodes));
+        self
+    }
     /// The coupling between the layers, if any.
     pub fn coupling(&self) -> Option<&LayerCoupling> {
         self.coupling.as_ref()
+    }
+
+    /// The net outward membrane current of all layers at every node, `Σ_layers I_m`
+    /// (µA/cm²), into `out` (`scratch`: one more array of the grid's size): the sources of
+    /// the extracellular potential ([`super::extracellular`]); the coupling currents between
+    /// the layers cancel in the sum.
+    pub fn membrane_current(&mut self, out: &mut [f64], scratch: &mut [f64]) {
+        out.fill(0.0);
+        for layer in &mut self.layers {
+            layer.membrane_current(scratch);
+            for (o, s) in out.iter_mut().zip(scratch.iter()) {
+                *o += s;
+            }
+        }
     }
 
     /// The coupling sub-flow over `h` ms (nothing without a coupling).

@@ -16,12 +16,18 @@ pub struct FrozenElectro {
     tissue: Tissue<Cell>,
     x: Vec<V3>,
     volume: f64,
+    scratch: Vec<f64>,
 }
 
 impl FrozenElectro {
     /// The tissue on the surface `x` (cm), which encloses `volume` (cm³).
     pub fn new(tissue: Tissue<Cell>, x: Vec<V3>, volume: f64) -> Self {
-        Self { tissue, x, volume }
+        Self {
+            tissue,
+            x,
+            volume,
+            scratch: Vec::new(),
+        }
     }
     /// The tissue.
     pub fn tissue(&self) -> &Tissue<Cell> {
@@ -60,6 +66,11 @@ impl Model for FrozenElectro {
         for s in sites {
             layer_values(&self.tissue, s.electrical, None, out);
         }
+    }
+    fn membrane_current(&mut self, out: &mut [f64]) -> bool {
+        self.scratch.resize(out.len(), 0.0);
+        self.tissue.membrane_current(out, &mut self.scratch);
+        true
     }
     fn check_finite(&self) -> Result<(), NonFinite> {
         check_layers(&self.tissue)

@@ -105,6 +105,13 @@ pub trait Model {
     /// Append, for each probe site of `sites`, the values of [`Model::probe_quantities`].
     fn probe_values(&self, _sites: &[ProbeSite], _out: &mut Vec<f64>) {}
 
+    /// The net outward membrane current of the electrical layers at every node of
+    /// [`Model::positions`] (µA/cm²), the sources of extracellular potentials, into `out`;
+    /// false for a model without them on those nodes (nothing written).
+    fn membrane_current(&mut self, _out: &mut [f64]) -> bool {
+        false
+    }
+
     /// The first non-finite value of the state, if any.
     fn check_finite(&self) -> Result<(), NonFinite>;
 

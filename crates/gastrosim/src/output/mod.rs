@@ -5,6 +5,7 @@
 
 pub mod atomic;
 pub mod checkpoint;
+pub mod electrograms;
 pub mod guard;
 pub mod slow_waves;
 pub mod summary;

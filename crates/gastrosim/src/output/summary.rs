@@ -116,6 +116,10 @@ pub struct ElectroSummary {
     /// ([`super::slow_waves`]; absent for the other cells and from summaries of earlier builds).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub slow_waves: BTreeMap<String, super::slow_waves::SlowWaves>,
+    /// Per electrode array: amplitudes, period, speed and direction of the waves it
+    /// recorded ([`super::electrograms`]; absent without `[[electrodes]]`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub electrodes: BTreeMap<String, super::electrograms::ArraySummary>,
 }
 
 /// One probe in the summary.
@@ -471,6 +475,7 @@ pub fn electro_summary(
         warnings: spread_warnings(tissue, surf),
         resolution: Vec::new(),
         slow_waves: super::slow_waves::slow_waves(tissue, surf),
+        electrodes: BTreeMap::new(),
     }
 }
 

@@ -243,6 +243,13 @@ impl Live {
                             .into(),
                     )));
                 }
+                if !resolved.electrodes.is_empty() {
+                    return Err(RunError::Scenario(crate::scenario::invalid(
+                        "electrodes",
+                        format!("({} arrays)", resolved.electrodes.len()),
+                        "are recorded by `gastrosim run` and `gastrosim.run()`, not yet by a live run (`Simulation`): run it with those, or remove the arrays".into(),
+                    )));
+                }
                 let tissue = resolved.tissue(&surf, &surf.x)?;
                 advice = measure(&resolved, surf.grid, &surf.x, obs)?;
                 let model = FrozenElectro::new(tissue, surf.x.clone(), surf.volume());

@@ -22,7 +22,8 @@ use crate::simulation::{
 use crate::state::State;
 use crate::units;
 use crate::writers::{
-    write_maps, EnvelopeRecorder, FrameWriter, MapsWriter, ProbeWriter, RegionsWriter,
+    write_maps, ElectrodeWriter, EnvelopeRecorder, FrameWriter, MapsWriter, ProbeWriter,
+    RegionsWriter,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -445,17 +446,43 @@ pub(super) fn run_frozen(
     layer_notes(&tissue, obs);
     let advice = resolution_advice(&resolved, g, &surf.x, obs)?;
     let t_end_s = resolved.time.t_end_s;
+    // One writer per electrode array, on the array's own schedule; its file is rewritten
+    // every `output.every_s`, but at most once per simulated minute (it grows long).
+    let every = resolved.output.every_s.map_or(f64::INFINITY, |s| {
+        (s * units::SECOND).max(60.0 * units::SECOND)
+    });
+    let mut electrodes: Vec<ElectrodeWriter> = resolved
+        .electrode_arrays(&surf)?
+        .into_iter()
+        .map(|a| {
+            ElectrodeWriter::new(out, g, &surf.x, vec![a], Schedule::every_ms(every))
+                .with_figures(resolved.output.figures)
+        })
+        .collect();
+    for (w, a) in electrodes.iter().zip(&resolved.electrodes) {
+        obs.note(&format!(
+            "electrode array {}: {} × {} electrodes, {:.1} MB of weights",
+            a.name,
+            a.rows,
+            a.columns,
+            w.bytes() as f64 / 1e6
+        ));
+    }
     let surf = Arc::new(surf);
     let (model, outcome) = {
         let model = FrozenElectro::new(tissue, surf.x.clone(), surf.volume());
         let mut sim = timed_loop(&resolved, model);
         attach_writers(&mut sim, &resolved, &surf, out, &probes, None);
+        for (w, a) in electrodes.iter_mut().zip(&resolved.electrodes) {
+            sim.add_callback(Schedule::every_ms(a.every_ms), w);
+        }
         run_reporting(sim, obs, "electrical", Goal::Time(t_end_s), &session)?
     };
-    let electro = with_advice(
+    let mut electro = with_advice(
         electro_summary(model.tissue(), &probes, &surf, surf.grid),
         advice,
     );
+    electro.electrodes = electrodes.iter().flat_map(|w| w.summaries()).collect();
     c.conclude(
         Arc::unwrap_or_clone(surf),
         &model,

@@ -320,7 +320,18 @@ impl Scenario {
             };
             regional.push(nodes);
         }
-        // The conductivity factor per node of a layer (None: 1 everywhere).
+        // The nodes where the ICC network is absent (`absent = true`; it wins over the
+        // other entries).
+        let mut absent: Vec<usize> = e
+            .regional
+            .iter()
+            .zip(&regional)
+            .filter(|(r, _)| r.absent)
+            .flat_map(|(_, nodes)| nodes.iter().copied())
+            .collect();
+        absent.sort_unstable();
+        absent.dedup();
+        // The conductivity factor per node of a layer (None: 1 everywhere); 0 where absent.
         let conductivity_factors = |kind: LayerKind| -> Option<Vec<f64>> {
             let mut f: Option<Vec<f64>> = None;
             for (r, nodes) in e.regional.iter().zip(&regional) {
@@ -329,6 +340,12 @@ impl Scenario {
                     for &n in nodes {
                         f[n] = c;
                     }
+                }
+            }
+            if kind == LayerKind::Icc && !absent.is_empty() {
+                let f = f.get_or_insert_with(|| vec![1.0; grid.nodes()]);
+                for &n in &absent {
+                    f[n] = 0.0;
                 }
             }
             f
@@ -343,10 +360,17 @@ impl Scenario {
                     let k = e
                         .regional
                         .iter()
-                        .position(|r| r.conductivity_factor.is_some() && r.applies_to(name))
+                        .position(|r| {
+                            (r.conductivity_factor.is_some() || r.absent) && r.applies_to(name)
+                        })
                         .unwrap_or(0);
+                    let what = if e.regional.get(k).is_some_and(|r| r.absent) {
+                        "absent"
+                    } else {
+                        "conductivity_factor"
+                    };
                     return Err(invalid(
-                        &format!("electro.regional[{k}].conductivity_factor"),
+                        &format!("electro.regional[{k}].{what}"),
                         "(set)",
                         format!("the {name} layer's nonlocal term has constant coefficients: set electro.{name}.nonlocal = false, or leave the layer out of `layers`"),
                     ));
@@ -429,6 +453,11 @@ impl Scenario {
                 }
             }
         }
+        if !absent.is_empty() {
+            for layer in layers.iter_mut().filter(|l| l.kind() == LayerKind::Icc) {
+                layer.set_rate(&absent, 0.0);
+            }
+        }
         let mut pacemakers = Vec::new();
         for (k, p) in self.pacemakers.iter().enumerate() {
             let key = format!("pacemaker[{k}]");
@@ -484,6 +513,7 @@ impl Scenario {
         }
         Ok(tissue
             .with_coupling(&links)
+            .with_uncoupled_nodes(&absent)
             .with_scheme_and_tolerance(
                 e.propagation_scheme,
                 crate::krylov::Tolerance {
@@ -582,6 +612,34 @@ pub(crate) fn build_cell(
     })
 }
 
+/// The point (cm) of `surf` at angle `a` (deg) and along-coordinate `s` (cm), interpolated
+/// bilinearly between the four nodes around it.
+pub(crate) fn surface_point(surf: &ReferenceSurface, a: f64, s: f64) -> V3 {
+    let g = surf.grid;
+    let u = a.rem_euclid(360.0) / 360.0 * g.n1 as f64;
+    let i0 = u.floor() as usize % g.n1;
+    let fu = u - u.floor();
+    let s2 = &surf.s2_cm;
+    let j0 = s2
+        .partition_point(|&v| v <= s)
+        .saturating_sub(1)
+        .min(g.n2.saturating_sub(2));
+    let j1 = (j0 + 1).min(g.n2 - 1);
+    let span = s2[j1] - s2[j0];
+    let fs = if span > 0.0 {
+        ((s - s2[j0]) / span).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mut p = [0.0; 3];
+    for (i, wi) in [(i0, 1.0 - fu), (i0 + 1, fu)] {
+        for (j, wj) in [(j0, 1.0 - fs), (j1, fs)] {
+            crate::vec3::add_to(&mut p, crate::vec3::scale(wi * wj, surf.x[g.idx(i, j)]));
+        }
+    }
+    p
+}
+
 impl Location {
     /// The position (cm) on `surf`: for `at_deg_cm` the point at that angle and
     /// along-coordinate, interpolated bilinearly between the four nodes around it (second
@@ -592,29 +650,7 @@ impl Location {
         let (Some([a, s]), None, None) = (self.at_deg_cm, &self.region, self.node) else {
             return Ok(surf.x[k]);
         };
-        let g = surf.grid;
-        let u = a.rem_euclid(360.0) / 360.0 * g.n1 as f64;
-        let i0 = u.floor() as usize % g.n1;
-        let fu = u - u.floor();
-        let s2 = &surf.s2_cm;
-        let j0 = s2
-            .partition_point(|&v| v <= s)
-            .saturating_sub(1)
-            .min(g.n2.saturating_sub(2));
-        let j1 = (j0 + 1).min(g.n2 - 1);
-        let span = s2[j1] - s2[j0];
-        let fs = if span > 0.0 {
-            ((s - s2[j0]) / span).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let mut p = [0.0; 3];
-        for (i, wi) in [(i0, 1.0 - fu), (i0 + 1, fu)] {
-            for (j, wj) in [(j0, 1.0 - fs), (j1, fs)] {
-                crate::vec3::add_to(&mut p, crate::vec3::scale(wi * wj, surf.x[g.idx(i, j)]));
-            }
-        }
-        Ok(p)
+        Ok(surface_point(surf, a, s))
     }
 
     /// The node index on `surf`.
@@ -781,6 +817,20 @@ mod tests {
         Scenario::builtin(name, set).unwrap().resolved().unwrap()
     }
 
+    /// The message with which built-in `name` under `set` is refused (resolved, and its
+    /// tissue built).
+    fn refusal(name: &str, set: &[&str]) -> String {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        Scenario::builtin(name, &set)
+            .and_then(|s| s.resolved())
+            .and_then(|s| {
+                let surf = s.reference_surface()?;
+                s.reference_tissue(&surf).map(|_| ())
+            })
+            .unwrap_err()
+            .to_string()
+    }
+
     /// `slow-waves` gives each band its ICC rate factor (later entries override earlier
     /// ones), the muscle layer none, couples the two layers, and a region or layer that does
     /// not exist is refused with its key.
@@ -867,13 +917,7 @@ mod tests {
             ("electro.regional[1].rate", "0", "must be in (0, 100]"),
         ] {
             let dotted = key.replace('[', ".").replace(']', "");
-            let s = Scenario::builtin("slow-waves", &set(&[&format!("{dotted}={value}")]))
-                .and_then(|s| s.resolved())
-                .and_then(|s| {
-                    let surf = s.reference_surface()?;
-                    s.reference_tissue(&surf).map(|_| ())
-                });
-            let e = s.unwrap_err().to_string();
+            let e = refusal("slow-waves", &[&format!("{dotted}={value}")]);
             assert!(e.contains(key) && e.contains(says), "{key}: {e}");
         }
         // Refused: a layer twice, the dimensionless Nagumo cell beside the ICC, a rate factor
@@ -904,14 +948,73 @@ mod tests {
                 "needs at least 2",
             ),
         ] {
-            let e = Scenario::builtin(scn, &set(&[set_to]))
-                .and_then(|s| s.resolved())
-                .and_then(|s| {
-                    let surf = s.reference_surface()?;
-                    s.reference_tissue(&surf).map(|_| ())
-                })
-                .unwrap_err()
-                .to_string();
+            let e = refusal(scn, &[set_to]);
+            assert!(e.contains(key) && e.contains(says), "{set_to}: {e}");
+        }
+    }
+
+    /// `slow-waves-depletion`: in the antrum the ICC layer is absent (rate 0, no current
+    /// through it, no coupling), everywhere else it is as in `slow-waves`; `absent` on a
+    /// muscle layer or with a factor is refused with its key.
+    #[test]
+    fn icc_depletion_cuts_the_network_out_of_the_antrum() {
+        let set = |s: &[&str]| s.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let small = set(&["grid.around=32", "grid.along=32"]);
+        let scn = scenario("slow-waves-depletion", &small);
+        let surf = scn.reference_surface().unwrap();
+        let mut t = scn.reference_tissue(&surf).unwrap();
+        let reference = scenario("slow-waves", &small)
+            .reference_tissue(&surf)
+            .unwrap();
+        let g = surf.grid;
+        let name = |k: usize| surf.region_names[surf.region[k] as usize].as_str();
+        let antrum: Vec<bool> = (0..g.nodes())
+            .map(|k| name(k).starts_with("antrum"))
+            .collect();
+        assert!(antrum.iter().filter(|&&a| a).count() >= 20);
+        let (icc, ref_icc) = (&t.layers()[0], &reference.layers()[0]);
+        for (k, &in_antrum) in antrum.iter().enumerate() {
+            let want = if in_antrum { 0.0 } else { ref_icc.rates()[k] };
+            assert_eq!(icc.rates()[k], want, "node {k} in {}", name(k));
+        }
+        assert_eq!(t.coupling().unwrap().cut(), antrum.as_slice());
+        // No ICC current reaches an antral node, and the muscle's operator is untouched.
+        let phi: Vec<f64> = (0..g.nodes()).map(|k| (k as f64 * 0.37).sin()).collect();
+        let (mut out, mut want) = (vec![0.0; g.nodes()], vec![0.0; g.nodes()]);
+        t.layers_mut()[0].transmembrane_current(&phi, &mut out);
+        for k in (0..g.nodes()).filter(|&k| antrum[k]) {
+            assert_eq!(out[k], 0.0, "ICC current at antral node {k}");
+        }
+        let mut reference = reference;
+        t.layers_mut()[1].transmembrane_current(&phi, &mut out);
+        reference.layers_mut()[1].transmembrane_current(&phi, &mut want);
+        assert_eq!(out, want);
+        // One step: the antral ICC keep their state, the muscle there is not pulled by them.
+        let before = t.layers()[0].phi().to_vec();
+        t.step().unwrap();
+        for k in (0..g.nodes()).filter(|&k| antrum[k]) {
+            assert_eq!(t.layers()[0].phi()[k], before[k]);
+        }
+        for (set_to, key, says) in [
+            (
+                "electro.regional.6.layers=[\"circular\"]",
+                "electro.regional[6].layers",
+                "only the ICC network can be absent",
+            ),
+            (
+                "electro.regional.6.rate=0.5",
+                "electro.regional[6].absent",
+                "takes no `rate`",
+            ),
+            (
+                // (the two entries with an ICC conductivity factor moved to the muscle)
+                "electro.icc.nonlocal=true;electro.regional.2.layers=[\"circular\"];electro.regional.3.layers=[\"circular\"]",
+                "electro.regional[6].absent",
+                "constant coefficients",
+            ),
+        ] {
+            let sets: Vec<&str> = set_to.split(';').collect();
+            let e = refusal("slow-waves-depletion", &sets);
             assert!(e.contains(key) && e.contains(says), "{set_to}: {e}");
         }
     }

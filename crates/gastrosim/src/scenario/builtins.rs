@@ -42,6 +42,11 @@ pub const BUILTINS: &[(&str, &str, &str)] = &[
         "Dysrhythmia: a conduction block at the corpus–antrum border; the antrum escapes at its own rhythm",
         include_str!("../../../../scenarios/slow-waves-block.toml"),
     ),
+    (
+        "slow-waves-depletion",
+        "Dysrhythmia: ICC depletion (no ICC network in the antrum), as in gastroparesis",
+        include_str!("../../../../scenarios/slow-waves-depletion.toml"),
+    ),
 ];
 
 /// The scenario run by `gastrosim run` without arguments.

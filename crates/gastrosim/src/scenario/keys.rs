@@ -84,6 +84,9 @@ duration_ms = 40.0
 [[probe]]
 name = "probe"
 region = "body-greater-anterior"
+[[electrodes]]
+name = "array"
+at_deg_cm = [0.0, 8.0]
 "#;
 
 /// Keys every scenario has its own value of (their built-in values are not defaults).

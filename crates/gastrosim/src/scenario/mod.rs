@@ -9,6 +9,7 @@
 //! | `deprecated.rs` | the old key names, read under their new names with a note |
 //! | `validate.rs` | every value against its allowed range |
 //! | `build.rs` | the physics objects (surface, membrane, cell, tissue, probes), in internal units |
+//! | `electrodes.rs` | the electrode arrays of `[[electrodes]]` on the surface |
 //! | `error.rs` | [`ScenarioError`], naming the key, the value and what is allowed |
 //! | `builtins.rs` | the built-in scenarios |
 //! | [`keys`], `key_table.rs` | every key described (unit, default, allowed, meaning): `gastrosim keys`, the tables of `docs/parameters.md` |
@@ -28,6 +29,7 @@ mod build;
 mod builtins;
 mod cell;
 mod deprecated;
+mod electrodes;
 mod error;
 #[cfg(test)]
 mod fuzz;

@@ -105,6 +105,7 @@ impl Scenario {
         finite_gt("output.peaks_every_ms", self.output.peaks_every_ms, 0.0)?;
         self.validate_electro()?;
         self.validate_probes()?;
+        self.validate_electrodes()?;
         super::ranges::check_plausible(self)?;
         let geo = &self.geometry;
         let need = |key: &str, v: Option<f64>| -> Result<f64, ScenarioError> {
@@ -313,11 +314,30 @@ impl Scenario {
                     }
                 }
             }
-            if r.rate.is_none() && r.conductivity_factor.is_none() {
+            if r.absent {
+                if r.layers != [LayerKind::Icc] {
+                    return Err(invalid(
+                        &format!("electro.regional[{k}].layers"),
+                        format!(
+                            "[{}]",
+                            r.layers.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")
+                        ),
+                        "must be [\"icc\"] with `absent = true`: only the ICC network can be absent".into(),
+                    ));
+                }
+                if r.rate.is_some() || r.conductivity_factor.is_some() {
+                    return Err(invalid(
+                        &format!("electro.regional[{k}].absent"),
+                        "true",
+                        "takes no `rate` or `conductivity_factor`: an absent network has neither"
+                            .into(),
+                    ));
+                }
+            } else if r.rate.is_none() && r.conductivity_factor.is_none() {
                 return Err(invalid(
                     &format!("electro.regional[{k}]"),
                     "(no factor)",
-                    "needs `rate`, `conductivity_factor` or both".into(),
+                    "needs `rate`, `conductivity_factor`, both, or `absent = true`".into(),
                 ));
             }
             if let Some(rad) = r.radius_cm {
@@ -448,6 +468,59 @@ impl Scenario {
                     format!("is already the name of probe[{first}]; probe names must be unique"),
                 ));
             }
+        }
+        Ok(())
+    }
+}
+
+impl Scenario {
+    /// Electrode arrays: unique names, a place on the surface, sizes and constants in range,
+    /// a frozen run with electrical layers (the memory of the weights is checked where the
+    /// grid is known, [`Scenario::electrode_arrays`]).
+    fn validate_electrodes(&self) -> Result<(), ScenarioError> {
+        for (k, a) in self.electrodes.iter().enumerate() {
+            let key = |f: &str| format!("electrodes[{k}].{f}");
+            check_name(&key("name"), &a.name)?;
+            if let Some(first) = self.electrodes[..k].iter().position(|b| b.name == a.name) {
+                return Err(invalid(
+                    &key("name"),
+                    &a.name,
+                    format!(
+                        "is already the name of electrodes[{first}]; array names must be unique"
+                    ),
+                ));
+            }
+            if self.time.mode != TimeMode::Frozen || self.electro.is_none() {
+                return Err(invalid(
+                    "electrodes",
+                    format!("[{}]", a.name),
+                    "need time.mode = \"frozen\" with an [electro] section (the electrodes see the fixed reference surface)".into(),
+                ));
+            }
+            let [deg, cm] = a.at_deg_cm;
+            if !(deg.is_finite() && cm.is_finite()) {
+                return Err(invalid(
+                    &key("at_deg_cm"),
+                    format!("[{deg}, {cm}]"),
+                    "must be finite [angle (deg), along (cm)]".into(),
+                ));
+            }
+            for (f, v) in [("rows", a.rows), ("columns", a.columns)] {
+                if !(1..=64).contains(&v) {
+                    return Err(invalid(&key(f), v, "must be in 1 … 64".into()));
+                }
+            }
+            for (f, v, hi) in [
+                ("spacing_mm", a.spacing_mm, 100.0),
+                ("height_mm", a.height_mm, 100.0),
+                ("sigma_mS_per_cm", a.sigma_ms_per_cm, 1000.0),
+                ("membrane_area_ratio", a.membrane_area_ratio, 1e6),
+            ] {
+                if !(v.is_finite() && v > 0.0 && v <= hi) {
+                    return Err(invalid(&key(f), v, format!("must be in (0, {hi}]")));
+                }
+            }
+            finite_gt(&key("every_ms"), a.every_ms, 0.0)?;
         }
         Ok(())
     }

@@ -573,3 +573,37 @@ pub(super) fn slow_wave_tissue(case: &str) -> Result<Vec<Check>, String> {
         ),
     ])
 }
+
+/// Extracellular potentials (`electro/extracellular.rs`): a uniform membrane current on a
+/// cylinder seen from the middle of its axis against the exact `κ R I asinh(L/2R)/σ_b`, and
+/// the observed order of that error under refinement.
+pub(super) fn extracellular_cylinder(case: &str) -> Result<Vec<Check>, String> {
+    use crate::electro::extracellular::ExtracellularWeights;
+    use crate::geometry::{Cylinder, SurfaceMap};
+    use crate::grid::Grid;
+    let (r, len, sigma, kappa): (f64, f64, f64, f64) = (1.0, 4.0, 2.0, 3.0);
+    let exact = kappa * r * (len / (2.0 * r)).asinh() / sigma;
+    let mut got = Vec::new();
+    for n in [16usize, 32] {
+        let g = Grid::new(4 * n, 4 * n + 1);
+        let x = Cylinder::new(r, len)
+            .surface(g)
+            .map_err(|e| e.to_string())?
+            .x;
+        let w = ExtracellularWeights::new(g, &x, &[[0.0, 0.0, 0.5 * len]], sigma, kappa);
+        let mut out = [0.0];
+        w.potentials(&vec![1.0; g.nodes()], &mut out);
+        got.push(out[0]);
+    }
+    let order = ((got[0] - exact) / (got[1] - exact)).abs().log2();
+    Ok(vec![
+        Check::rel(
+            case,
+            "axis potential (mV), 128 × 129 nodes",
+            exact,
+            got[1],
+            2e-3,
+        ),
+        Check::within(case, "observed order of its error", 1.8, 2.3, order),
+    ])
+}

@@ -159,6 +159,11 @@ pub const CASES: &[Case] = &[
         run: electro::slow_wave_tissue,
     },
     Case {
+        name: "electro/extracellular-cylinder",
+        what: "extracellular potential of a uniform membrane current on a cylinder: exact on its axis, second order",
+        run: electro::extracellular_cylinder,
+    },
+    Case {
         name: "electro/nonlocal-fft",
         what: "the nonlocal term of eq 11 by FFT/DCT equals the direct O(N²) sum",
         run: electro::nonlocal_fft,

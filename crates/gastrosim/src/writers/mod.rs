@@ -10,9 +10,11 @@
 //! | [`EnvelopeRecorder`] | the envelope of `regions_over_run.csv` and `summary.json` | start, every `output.peaks_every_ms`, end |
 //! | [`MapsWriter`] | `maps/t_<time>s/*.png`, `maps/*.png` (and the Fig. 2 analogues) | at `output.maps_at_s`, end |
 //! | [`AnimationWriter`] | `figures/animation.gif` | start, every `output.animation_every_s` |
+//! | [`ElectrodeWriter`] | `electrograms/<array>.csv` (and `.png`), `summary.json → electro.electrodes` | start, every `electrodes[].every_ms` |
 //!
 //! The final outputs (last frame, final maps) are written only when the run did not fail.
 
+mod electrodes;
 mod frames;
 mod maps;
 mod probes;
@@ -21,6 +23,7 @@ mod regions;
 #[cfg(feature = "plots")]
 mod figures;
 
+pub use electrodes::ElectrodeWriter;
 pub use frames::FrameWriter;
 pub use maps::{at_time, write_maps, MapsWriter, Marker};
 pub use probes::{ProbeRecorder, ProbeTable, ProbeWriter, TracesFigure};

@@ -247,7 +247,72 @@ pub struct RegionalSpec {
     /// Factor of the layer's conductivities at the region's nodes (> 0; local layers only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub conductivity_factor: Option<f64>,
+    /// The ICC network is absent at the region's nodes (ICC depletion): no cell there, no
+    /// current through it, no coupling to the muscle (`layers = ["icc"]` only).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub absent: bool,
 }
+
+/// `[[electrodes]]`: an array of extracellular electrodes over the surface, as in
+/// high-resolution serosal mapping: `rows` along the stomach × `columns` around it,
+/// `spacing_mm` apart on the surface, `height_mm` off it (`docs/model.md`, "Extracellular
+/// potentials"); frozen runs only.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ElectrodeArraySpec {
+    /// Column prefix in `electrodes.csv` and the key in `summary.json`.
+    pub name: String,
+    /// The array's centre `[angle (deg), along (cm)]` on the reference surface.
+    pub at_deg_cm: [f64; 2],
+    /// Electrodes along the stomach.
+    #[serde(default = "default_rows")]
+    pub rows: usize,
+    /// Electrodes around it.
+    #[serde(default = "default_columns")]
+    pub columns: usize,
+    /// Centre-to-centre distance on the surface (mm).
+    #[serde(default = "default_spacing", rename = "spacing_mm")]
+    pub spacing_mm: f64,
+    /// Distance of the electrodes from the surface, outwards (mm).
+    #[serde(default = "default_height", rename = "height_mm")]
+    pub height_mm: f64,
+    /// Conductivity of the volume conductor around the stomach (mS/cm).
+    #[serde(default = "default_sigma_b", rename = "sigma_mS_per_cm")]
+    pub sigma_ms_per_cm: f64,
+    /// Membrane area of the wall per unit of its surface (1).
+    #[serde(default = "default_kappa")]
+    pub membrane_area_ratio: f64,
+    /// Sampling interval (ms).
+    #[serde(default = "default_electrode_every", rename = "every_ms")]
+    pub every_ms: f64,
+}
+
+fn default_rows() -> usize {
+    8
+}
+fn default_columns() -> usize {
+    16
+}
+fn default_spacing() -> f64 {
+    7.62
+}
+fn default_height() -> f64 {
+    1.0
+}
+fn default_sigma_b() -> f64 {
+    ELECTRODE_SIGMA_B
+}
+fn default_kappa() -> f64 {
+    ELECTRODE_KAPPA
+}
+fn default_electrode_every() -> f64 {
+    100.0
+}
+
+/// The default conductivity of the medium around the stomach (mS/cm): `docs/parameters.md`.
+pub const ELECTRODE_SIGMA_B: f64 = 2.0;
+/// The default membrane area per unit wall area (1): `docs/parameters.md`.
+pub const ELECTRODE_KAPPA: f64 = 240.0;
 
 /// Where a pacemaker or a probe sits: exactly one of `region`, `at_deg_cm`, `node`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

@@ -5,8 +5,8 @@
 mod electro;
 
 pub use electro::{
-    CellKind, ElectroSpec, LayerSpec, Location, PacemakerSpec, PreconditionerChoice, ProbeSpec,
-    RegionalSpec,
+    CellKind, ElectroSpec, ElectrodeArraySpec, LayerSpec, Location, PacemakerSpec,
+    PreconditionerChoice, ProbeSpec, RegionalSpec,
 };
 
 use crate::mechanics::{ActiveLaw, MaterialParams};
@@ -53,6 +53,9 @@ pub struct Scenario {
     /// Probes (`[[probe]]` tables).
     #[serde(default, rename = "probe", skip_serializing_if = "Vec::is_empty")]
     pub probes: Vec<ProbeSpec>,
+    /// Extracellular electrode arrays (`[[electrodes]]` tables).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub electrodes: Vec<ElectrodeArraySpec>,
     /// Which checks the validation runs (written out only when changed).
     #[serde(default, skip_serializing_if = "ValidationSpec::is_default")]
     pub validation: ValidationSpec,
