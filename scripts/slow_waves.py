@@ -15,47 +15,101 @@ measured values beside the human reference data, region by region.
 
     # band by band (the dysrhythmia table): frequency, speed, and the fraction of the greater
     # curvature along which the wave runs towards the cardia
-    python3 scripts/slow_waves.py --bands slow-waves slow-waves-ectopic slow-waves-block
+    python3 scripts/slow_waves.py --bands slow-waves slow-waves-ectopic slow-waves-block \
+        slow-waves-depletion
+
+    # the electrode arrays of each run: amplitude, cycle, speed and direction of the waves
+    python3 scripts/slow_waves.py --arrays slow-waves slow-waves-ectopic slow-waves-block \
+        slow-waves-depletion
 
 Standard library only. Reads summary.json → electro.slow_waves (docs/model.md, "Repeated
 activations: frequency and conduction-speed maps"): area-weighted medians (10–90 % ranges)
-over each band of the ICC layer, and one wave along the greater curvature.
+over each band of the ICC layer, and one wave along the greater curvature; and
+electro.electrodes (docs/model.md, "Extracellular potentials"): per electrode array the median
+amplitude over its electrodes (10–90 % range), the cycle, and the speed and direction of the
+waves fitted over it.
 """
 import json
 import os
 import sys
 
-# (row label, human value, source, how to read it from a layer's slow-wave summary)
+def array(name, key):
+    """A quantity of electrode array NAME (summary.json → electro.electrodes)."""
+    def get(e):
+        v = e["electrodes"][name][key]
+        if isinstance(v, list):
+            return {"p10": v[0], "median": v[1], "p90": v[2]}
+        return v
+    return get
+
+
+def icc(get):
+    return lambda e: get(e["slow_waves"][LAYER])
+
+
+# (row label, human value, source, how to read it from summary.json → electro)
 ROWS = [
     ("frequency, whole stomach (cycles/min)", "2.83 ± 0.35", "O'Grady et al. 2010",
-     lambda w: w["all"]["frequency_cpm"]),
+     icc(lambda w: w["all"]["frequency_cpm"])),
     ("frequency, corpus (cycles/min)", "2.83 ± 0.35", "O'Grady et al. 2010",
-     lambda w: w["by_band"]["body"]["frequency_cpm"]),
+     icc(lambda w: w["by_band"]["body"]["frequency_cpm"])),
     ("frequency, antrum (cycles/min)", "2.83 ± 0.35", "O'Grady et al. 2010",
-     lambda w: w["by_band"]["antrum"]["frequency_cpm"]),
+     icc(lambda w: w["by_band"]["antrum"]["frequency_cpm"])),
     ("speed, corpus (mm/s)", "3.0", "O'Grady et al. 2010",
-     lambda w: w["by_band"]["body"]["speed_mm_per_s"]),
+     icc(lambda w: w["by_band"]["body"]["speed_mm_per_s"])),
     ("speed, antrum (mm/s)", "5.9", "O'Grady et al. 2010",
-     lambda w: w["by_band"]["antrum"]["speed_mm_per_s"]),
+     icc(lambda w: w["by_band"]["antrum"]["speed_mm_per_s"])),
     ("speed, fundus (mm/s)", "(quiescent in most subjects)", "O'Grady et al. 2010",
-     lambda w: w["by_band"]["fundus"]["speed_mm_per_s"]),
+     icc(lambda w: w["by_band"]["fundus"]["speed_mm_per_s"])),
     ("speed, pylorus (mm/s)", "3.3 → 7.5 over the terminal 28 mm", "Berry et al. 2016",
-     lambda w: w["by_band"]["pylorus"]["speed_mm_per_s"]),
+     icc(lambda w: w["by_band"]["pylorus"]["speed_mm_per_s"])),
     ("wave origin on the greater curvature (cm from the cardia)",
      "mid to upper corpus", "O'Grady et al. 2010",
-     lambda w: w["greater_curvature"]["origin_cm"]),
+     icc(lambda w: w["greater_curvature"]["origin_cm"])),
     ("travel of one wave along the greater curvature (s)", "—", "",
-     lambda w: w["greater_curvature"]["travel_s"]),
+     icc(lambda w: w["greater_curvature"]["travel_s"])),
     ("simultaneous wavefronts", "3–4", "O'Grady et al. 2010",
-     lambda w: w["greater_curvature"]["wavefronts"]),
+     icc(lambda w: w["greater_curvature"]["wavefronts"])),
+    ("extracellular amplitude, pacemaker region (mV)", "0.57", "O'Grady et al. 2010",
+     array("pacemaker", "amplitude_mv")),
+    ("extracellular amplitude, corpus (mV)", "0.25", "O'Grady et al. 2010",
+     array("corpus", "amplitude_mv")),
+    ("extracellular amplitude, antrum (mV)", "0.52", "O'Grady et al. 2010",
+     array("antrum", "amplitude_mv")),
+    ("speed over the corpus array (mm/s)", "3.0", "O'Grady et al. 2010",
+     array("corpus", "speed_mm_per_s")),
+    ("speed over the antrum array (mm/s)", "5.9", "O'Grady et al. 2010",
+     array("antrum", "speed_mm_per_s")),
+    ("cycle from the antrum's electrograms (s)", "21.2 (60 / 2.83)", "O'Grady et al. 2010",
+     array("antrum", "period_s")),
 ]
 
 LAYER = "icc"
 
 
-def layer_of(run):
+def electro_of(run):
     s = json.load(open(os.path.join(run, "summary.json")))
-    return s["electro"]["slow_waves"][LAYER]
+    return s["electro"]
+
+
+def layer_of(run):
+    return electro_of(run)["slow_waves"][LAYER]
+
+
+def arrays(runs):
+    """Per run and electrode array: amplitude, cycle, speed and direction of the waves."""
+    lines = ["| run | array | amplitude (mV) | cycle (s) | speed (mm/s) | direction (deg) | cycles |",
+             "|---|---|---|---|---|---|---|"]
+    for r in runs:
+        for name, a in electro_of(r).get("electrodes", {}).items():
+            amp = a["amplitude_mv"]
+            f = lambda v, d=2: "—" if v is None else f"{v:.{d}f}"
+            lines.append(
+                f"| `{os.path.basename(os.path.normpath(r))}` | {name} | "
+                + ("—" if amp is None else f"{amp[1]:.2f} ({amp[0]:.2f}–{amp[2]:.2f})")
+                + f" | {f(a['period_s'], 1)} | {f(a['speed_mm_per_s'], 1)} | "
+                f"{f(a['direction_deg'], 0)} | {a['cycles']} |")
+    return "\n".join(lines)
 
 
 def fmt(v):
@@ -69,7 +123,7 @@ def central(v):
 
 
 def table(runs):
-    layers = [layer_of(r) for r in runs]
+    layers = [electro_of(r) for r in runs]
     head = "| quantity | human | source | " + " | ".join(
         f"gastrosim `{os.path.basename(os.path.normpath(r))}`" for r in runs)
     if len(runs) > 1:
@@ -155,6 +209,9 @@ def main(argv):
         return 2
     if argv[0] == "--bands":
         print(bands(argv[1:]))
+        return 0
+    if argv[0] == "--arrays":
+        print(arrays(argv[1:]))
         return 0
     print(table(argv))
     return 0
