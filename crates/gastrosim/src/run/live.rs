@@ -798,8 +798,11 @@ mod tests {
     }
 
     /// A run saved half-way and loaded continues bit for bit as the run that never stopped,
-    /// for each kind of loop (the coupled one with its inflated state).
+    /// for each kind of loop (the coupled one with its inflated state). Slow in a debug
+    /// build (84 s): the release-mode target, which CI runs (the Python package's
+    /// `test_save_and_load_continue_bit_for_bit` covers the same in every run of the suite).
     #[test]
+    #[ignore]
     fn a_saved_run_continues_bit_for_bit() {
         let mut cases = small_runs();
         // The electrical layers on the mechanics grid.
@@ -926,7 +929,10 @@ mod tests {
     /// - `write` at the end of a run without outputs gives the run's end-of-run files (the
     ///   same tables, probes and summary, its last frame under the first frame's name), and
     ///   half-way a `running` summary at the time now.
+    ///
+    /// Slow in a debug build (106 s): the release-mode target, which CI runs.
     #[test]
+    #[ignore]
     fn live_runs_write_what_the_run_writes() {
         let dir = tempfile::tempdir().unwrap();
         for (k, scn) in small_runs().iter().enumerate() {
