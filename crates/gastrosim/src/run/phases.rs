@@ -455,7 +455,7 @@ pub(super) fn run_frozen(
         .electrode_arrays(&surf)?
         .into_iter()
         .map(|a| {
-            ElectrodeWriter::new(out, g, &surf.x, vec![a], Schedule::every_ms(every))
+            ElectrodeWriter::new(out, g, &surf.x, a, Schedule::every_ms(every))
                 .with_figures(resolved.output.figures)
         })
         .collect();
@@ -482,7 +482,7 @@ pub(super) fn run_frozen(
         electro_summary(model.tissue(), &probes, &surf, surf.grid),
         advice,
     );
-    electro.electrodes = electrodes.iter().flat_map(|w| w.summaries()).collect();
+    electro.electrodes = electrodes.iter().map(|w| w.summary()).collect();
     c.conclude(
         Arc::unwrap_or_clone(surf),
         &model,

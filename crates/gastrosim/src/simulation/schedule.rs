@@ -74,6 +74,14 @@ impl Schedule {
         Schedule::WallInterval { every, next: every }
     }
 
+    /// Whether the schedule is due at `clock` (at least once): [`Self::poll`] without an
+    /// action, for a writer that only needs to know (a file rewritten when due).
+    pub fn due(&mut self, clock: &Clock) -> bool {
+        let mut due = false;
+        self.poll(clock, |_| due = true);
+        due
+    }
+
     /// Call `act(time)` for each actuation due at `clock`, advancing the schedule. `time` is
     /// the listed time for [`Schedule::Times`] and the clock's time otherwise (ms).
     pub fn poll(&mut self, clock: &Clock, mut act: impl FnMut(f64)) {

@@ -224,9 +224,7 @@ impl<M: Model> Callback<M> for ProbeWriter {
     fn call(&mut self, model: &mut M, clock: &Clock, _at: f64) -> Next {
         self.table
             .record(model, &self.sites, units::to_seconds(clock.t));
-        let mut due = false;
-        self.flush.poll(clock, |_| due = true);
-        if due {
+        if self.flush.due(clock) {
             self.write()?;
         }
         Ok(Control::Continue)
