@@ -7,19 +7,11 @@
 use super::{Scenario, BUILTINS};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-struct Rng(u64);
+struct Rng(crate::rng::SplitMix64);
 
 impl Rng {
-    fn next(&mut self) -> u64 {
-        // SplitMix64.
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
     fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
+        self.0.below(n)
     }
     fn pick<'a, T>(&mut self, v: &'a [T]) -> &'a T {
         &v[self.below(v.len())]
@@ -180,7 +172,7 @@ fn exercise(text: &str, overrides: &[String]) -> bool {
 
 /// Run `n` fuzz inputs from `seed`.
 fn fuzz(n: usize, seed: u64) {
-    let mut rng = Rng(seed);
+    let mut rng = Rng(crate::rng::SplitMix64(seed));
     let mut seeds: Vec<String> = Vec::new();
     let mut all_keys = Vec::new();
     for (name, _, text) in BUILTINS {
