@@ -175,12 +175,224 @@ enum Cmd {
         #[arg(long)]
         only: Option<String>,
     },
+    /// Write a surface for another tool: a scenario's reference surface on its grid, or the
+    /// deformed surface of a run's output frame (`--from DIR`), as STL, VTP or PLY (by the
+    /// extension of --out).
+    Surface {
+        /// Scenario file (TOML), or a built-in name with --scenario (default: the default
+        /// scenario).
+        file: Option<PathBuf>,
+        /// Built-in scenario name.
+        #[arg(long, conflicts_with = "file")]
+        scenario: Option<String>,
+        /// Override a scenario value (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// A run's output folder: write the deformed surface of one of its frames
+        /// (`DIR/fields/frame_NNNN.vts`) with its point arrays (VTP).
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["file", "scenario", "set"])]
+        from: Option<PathBuf>,
+        /// The frame number with --from (default: the last).
+        #[arg(long, value_name = "N", requires = "from")]
+        frame: Option<usize>,
+        /// Length unit of the file: mm, cm or m.
+        #[arg(long, default_value = "mm")]
+        units: String,
+        /// The file to write: `.stl` (binary), `.vtp` or `.ply` (binary); or `.png` for
+        /// figures of a scenario's reference surface coloured by the angle around
+        /// (`<stem>_3d.png`, two views, and `<stem>_map.png`).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Print a shell completion script, e.g. `gastrosim completions bash >
     /// ~/.local/share/bash-completion/completions/gastrosim`.
     Completions {
         /// bash, zsh, fish, elvish or powershell.
         shell: clap_complete::Shell,
     },
+}
+
+/// What the parametrisation of an imported mesh found, in one line (None for other
+/// geometries).
+fn mesh_line(scn: &Scenario) -> Result<Option<String>, Failure> {
+    if scn.geometry.kind != gastrosim::scenario::GeometryKind::Mesh {
+        return Ok(None);
+    }
+    let m = scn.mesh_surface().map_err(|e| Failure {
+        code: 2,
+        msg: e.to_string(),
+    })?;
+    Ok(Some(format!(
+        "mesh {}: {}",
+        scn.geometry.file.as_deref().unwrap_or_default(),
+        m.report().line()
+    )))
+}
+
+/// `gastrosim surface`: write a reference or deformed surface as STL, VTP or PLY.
+fn surface_cmd(
+    file: &Option<PathBuf>,
+    scenario: &Option<String>,
+    set: &[String],
+    from: Option<&std::path::Path>,
+    frame: Option<usize>,
+    units: &str,
+    out: &std::path::Path,
+) -> Result<(), Failure> {
+    use gastrosim::meshfile;
+    let bad = |msg: String| Failure { code: 2, msg };
+    let per_cm = match units {
+        "mm" => 10.0,
+        "cm" => 1.0,
+        "m" => 0.01,
+        u => return Err(bad(format!("--units {u}: allowed are mm, cm, m"))),
+    };
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    if !["stl", "vtp", "ply", "png"].contains(&ext.as_str()) {
+        return Err(bad(format!(
+            "--out {}: the extension must be .stl, .vtp, .ply or .png",
+            out.display()
+        )));
+    }
+    if ext == "png" {
+        if from.is_some() {
+            return Err(bad(
+                "--out *.png draws a scenario's reference surface; a run's frames have their figures in the run's folder".into(),
+            ));
+        }
+        let s = load(file, scenario, set)?;
+        let surf = s.reference_surface().map_err(|e| bad(e.to_string()))?;
+        let g = surf.grid;
+        let field = gastrosim::model::Field {
+            name: "angle",
+            unit: "deg",
+            title: "angle around",
+            values: (0..g.nodes()).map(|k| surf.s1_deg[k % g.n1]).collect(),
+        };
+        let dir = out
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(std::path::Path::new("."));
+        let stem = out
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("surface");
+        let title = format!(
+            "{}: the angle around, from the {}",
+            s.name, surf.words.angle_origin
+        );
+        gastrosim::writers::field_figures(
+            dir,
+            stem,
+            &title,
+            &surf,
+            &surf.x,
+            &field,
+            Some((0.0, 360.0)),
+        )
+        .map_err(|e| Failure {
+            code: 1,
+            msg: e.to_string(),
+        })?;
+        println!(
+            "wrote {}/{stem}_3d.png and {stem}_map.png ({} × {} grid): the reference surface of '{}'",
+            dir.display(),
+            g.n1,
+            g.n2,
+            s.name
+        );
+        return Ok(());
+    }
+    let (grid, x, arrays, what) = match from {
+        Some(dir) => {
+            let fields = dir.join("fields");
+            let path = match frame {
+                Some(n) => fields.join(format!("frame_{n:04}.vts")),
+                None => {
+                    let mut frames: Vec<PathBuf> = std::fs::read_dir(&fields)
+                        .map_err(|e| {
+                            bad(format!(
+                                "--from {}: no frames ({}: {e})",
+                                dir.display(),
+                                fields.display()
+                            ))
+                        })?
+                        .filter_map(|e| e.ok().map(|e| e.path()))
+                        .filter(|p| {
+                            let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                            n.starts_with("frame_") && n.ends_with(".vts")
+                        })
+                        .collect();
+                    frames.sort();
+                    frames.pop().ok_or_else(|| {
+                        bad(format!(
+                            "--from {}: no frame_NNNN.vts in {}",
+                            dir.display(),
+                            fields.display()
+                        ))
+                    })?
+                }
+            };
+            if !path.is_file() {
+                return Err(bad(format!("--frame: {} does not exist", path.display())));
+            }
+            let (g, x, arrays) =
+                meshfile::read_frame(&path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
+            (
+                g,
+                x,
+                arrays,
+                format!("the deformed surface of {}", path.display()),
+            )
+        }
+        None => {
+            let s = load(file, scenario, set)?;
+            let surf = s.reference_surface().map_err(|e| bad(e.to_string()))?;
+            let name = s.name.clone();
+            (
+                surf.grid,
+                surf.x,
+                Vec::new(),
+                format!("the reference surface of '{name}'"),
+            )
+        }
+    };
+    let mut buf = Vec::new();
+    match ext.as_str() {
+        "stl" => meshfile::write_stl(&mut buf, grid, &x, per_cm),
+        "vtp" => {
+            let refs: Vec<(&str, &[f64])> = arrays
+                .iter()
+                .map(|(n, v)| (n.as_str(), v.as_slice()))
+                .collect();
+            meshfile::write_vtp(&mut buf, grid, &x, per_cm, &refs)
+        }
+        _ => meshfile::write_ply(
+            &mut buf,
+            &gastrosim::geometry::TriMesh {
+                vertices: x.clone(),
+                triangles: meshfile::grid_triangles(grid),
+            },
+            per_cm,
+        ),
+    }
+    .and_then(|_| std::fs::write(out, &buf))
+    .map_err(|e| Failure {
+        code: 1,
+        msg: format!("cannot write {}: {e}", out.display()),
+    })?;
+    println!(
+        "wrote {} ({} × {} grid, {} triangles, {units}): {what}",
+        out.display(),
+        grid.n1,
+        grid.n2,
+        2 * grid.n1 * (grid.n2 - 1)
+    );
+    Ok(())
 }
 
 /// A one-line error with an exit code.
@@ -199,9 +411,21 @@ fn load(
         (Some(path), _) => {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| bad(format!("cannot read scenario file {}: {e}", path.display())))?;
-            Scenario::read(&text, Some(&path.display().to_string()), set)
+            Scenario::read(&text, Some(&path.display().to_string()), set).map(|mut r| {
+                let dir = path.parent().unwrap_or(std::path::Path::new(""));
+                let dir = if dir.as_os_str().is_empty() {
+                    std::path::Path::new(".")
+                } else {
+                    dir
+                };
+                r.scenario.resolve_paths(dir);
+                r
+            })
         }
-        (None, Some(name)) => Scenario::read_builtin(name, set),
+        (None, Some(name)) => Scenario::read_builtin(name, set).map(|mut r| {
+            r.scenario.resolve_paths(std::path::Path::new("."));
+            r
+        }),
         (None, None) => Scenario::read_builtin(DEFAULT_SCENARIO, set),
     }
     .map_err(|e| bad(e.to_string()))?;
@@ -383,6 +607,9 @@ fn run_cmd(
             let scn = load(&file, &scenario, &set)?;
             refuse_overwriting_input(&file, &out)?;
             obs.note(&format!("scenario '{}': {}", scn.name, scn.description));
+            if let Some(line) = mesh_line(&scn)? {
+                obs.note(&line);
+            }
             install_signal_handlers(&interrupt);
             gastrosim::run::run_with(&scn, &out, &mut obs, &opts)
         }
@@ -958,6 +1185,9 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
                 msg: e.to_string(),
             })?;
             print!("{}", c.scenario.to_toml());
+            if let Some(line) = mesh_line(&c.scenario)? {
+                println!("# {line}");
+            }
             let g = c.surface.grid;
             let mut line = format!(
                 "# ok: {} × {} grid, reference volume {:.4} mL, regions {}",
@@ -1037,6 +1267,15 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
         } => load(&file, &scenario, &set)
             .and_then(|s| converge_cmd(&s, &axis, levels, ratio, times, &out, fresh)),
         Cmd::Verify { only } => verify_cmd(only.as_deref()),
+        Cmd::Surface {
+            file,
+            scenario,
+            set,
+            from,
+            frame,
+            units,
+            out,
+        } => surface_cmd(&file, &scenario, &set, from.as_deref(), frame, &units, &out),
         Cmd::Bench { quick, out } => bench_cmd(quick, &out),
         Cmd::Keys {
             prefix,

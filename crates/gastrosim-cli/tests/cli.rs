@@ -956,3 +956,106 @@ fn keys_lists_every_key_with_its_default() {
     assert!(doc.contains(table), "{table}");
     expect_bad_input(&["keys", "nope."], "no key starts with it");
 }
+
+#[test]
+fn a_mesh_scenario_finds_its_file_and_the_surface_goes_back_out() {
+    // examples/mesh-import.toml names its mesh relative to its own folder: checked from
+    // another working directory, the resolved scenario holds the absolute path.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let example = root
+        .join("examples/mesh-import.toml")
+        .canonicalize()
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .current_dir(dir.path())
+        .args([
+            "check",
+            example.to_str().unwrap(),
+            "--set",
+            "grid.around=16",
+            "--set",
+            "grid.along=16",
+        ])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mesh = root
+        .join("examples/meshes/segmented-stomach.ply")
+        .canonicalize()
+        .unwrap();
+    assert!(
+        text.contains(&format!("file = \"{}\"", mesh.display())),
+        "{text}"
+    );
+    assert!(
+        text.contains("# mesh ") && text.contains("9312 vertices, 18432 triangles"),
+        "{text}"
+    );
+    assert!(
+        text.contains("angle origin: the convex side of the centreline's bend"),
+        "{text}"
+    );
+
+    // The built-in scenario runs; its deformed surface and its reference go out as VTP, STL
+    // and PLY.
+    let out = dir.path().join("run");
+    let o = run(&[
+        "run",
+        "--scenario",
+        "inflation-mesh",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "grid.around=16",
+        "--set",
+        "grid.along=16",
+        "--set",
+        "output.maps=false",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("mesh builtin:segmented-stomach: 9312 vertices"),
+        "{}",
+        stderr(&o)
+    );
+    let vtp = dir.path().join("deformed.vtp");
+    let o = run(&[
+        "surface",
+        "--from",
+        out.to_str().unwrap(),
+        "--out",
+        vtp.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&vtp).unwrap();
+    assert!(text.contains("NumberOfPoints=\"256\"") && text.contains("NumberOfPolys=\"480\""));
+    assert!(text.contains("Name=\"lambda_c\""), "the fields go along");
+    for ext in ["stl", "ply"] {
+        let f = dir.path().join(format!("reference.{ext}"));
+        let o = run(&[
+            "surface",
+            "--scenario",
+            "inflation-mesh",
+            "--set",
+            "grid.around=16",
+            "--set",
+            "grid.along=16",
+            "--units",
+            "cm",
+            "--out",
+            f.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let n = std::fs::metadata(&f).unwrap().len();
+        assert!(n > 5_000, "{ext}: {n} bytes");
+    }
+    // STL: 84 + 50 bytes per triangle.
+    assert_eq!(
+        std::fs::metadata(dir.path().join("reference.stl"))
+            .unwrap()
+            .len(),
+        84 + 50 * 480
+    );
+}

@@ -35,7 +35,12 @@ impl PyScenario {
                 path.display()
             ))
         })?;
-        Self::read(py, &text, Some(&path.display().to_string()))
+        let mut this = Self::read(py, &text, Some(&path.display().to_string()))?;
+        // A mesh file named relative to the scenario file is found from its folder.
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+        this.inner
+            .resolve_paths(dir.unwrap_or(std::path::Path::new(".")));
+        Ok(this)
     }
 
     /// A scenario from TOML text.
@@ -118,6 +123,19 @@ impl PyScenario {
             d.set_item("resolution", crate::convert::from_json(py, &advice)?)?;
         }
         d.set_item("memory_bytes", c.memory.total())?;
+        if self.inner.geometry.kind == gastrosim::scenario::GeometryKind::Mesh {
+            let m = py
+                .detach(|| self.inner.mesh_surface())
+                .map_err(scenario_error)?;
+            let r = m.report();
+            let mesh = PyDict::new(py);
+            mesh.set_item("vertices", r.vertices)?;
+            mesh.set_item("triangles", r.triangles)?;
+            mesh.set_item("median_edge_cm", r.median_edge_cm)?;
+            mesh.set_item("centreline_cm", r.centreline_cm)?;
+            mesh.set_item("angle_origin", &r.angle_origin)?;
+            d.set_item("mesh", mesh)?;
+        }
         Ok(d)
     }
 

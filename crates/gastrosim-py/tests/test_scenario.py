@@ -11,7 +11,7 @@ from conftest import cli
 def test_the_builtins_are_listed_and_read():
     names = gastrosim.scenarios()
     assert list(names) == [
-        "electromechanical", "inflation", "cylinder", "cable-hh1952", "waves",
+        "electromechanical", "inflation", "inflation-mesh", "cylinder", "cable-hh1952", "waves",
         "slow-waves", "slow-waves-ectopic", "slow-waves-block", "slow-waves-depletion",
     ]
     for name, description in names.items():
@@ -72,6 +72,23 @@ def test_old_key_names_warn_and_are_read_under_the_new_names():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         gastrosim.Scenario.from_toml(s.to_toml())
+
+
+def test_a_mesh_file_is_found_from_the_scenario_files_folder(tmp_path, monkeypatch):
+    import pathlib
+    root = pathlib.Path(__file__).resolve().parents[3]
+    monkeypatch.chdir(tmp_path)
+    s = gastrosim.Scenario.from_file(root / "examples" / "mesh-import.toml")
+    mesh = root / "examples" / "meshes" / "segmented-stomach.ply"
+    assert s.to_dict()["geometry"]["file"] == str(mesh.resolve())
+    s.set("grid.around", 16)
+    s.set("grid.along", 16)
+    c = s.check()
+    assert c["mesh"]["vertices"] == 9312 and c["mesh"]["triangles"] == 18432
+    assert "greater curvature" in c["mesh"]["angle_origin"]
+    s.set("geometry.file", "no-such-mesh.stl")
+    with pytest.raises(gastrosim.ScenarioError, match="geometry.file"):
+        s.check()
 
 
 def test_check_builds_what_a_run_builds():

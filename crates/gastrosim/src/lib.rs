@@ -37,11 +37,13 @@ pub mod geometry;
 pub mod grid;
 pub mod krylov;
 pub mod mechanics;
+pub mod meshfile;
 pub mod model;
 pub mod output;
 pub mod params;
 #[cfg(feature = "plots")]
 pub mod plot;
+pub mod rng;
 pub mod run;
 pub mod scenario;
 pub mod simulation;

@@ -6,9 +6,11 @@
 //! along t (s̃2). Rings are placed at equal *mean meridian arc length*, so cells are close to
 //! square wherever the cross-section changes fast (the fundus dome, sphere caps).
 
+pub mod mesh;
 mod spline;
 mod stomach;
 
+pub use mesh::{MeshError, MeshOptions, MeshSurface, TriMesh};
 pub use stomach::{StomachShape, DEFAULT_STOMACH_NODES_MM};
 
 use crate::grid::Grid;
@@ -238,7 +240,7 @@ pub fn build<M: SurfaceMap>(
 }
 
 /// Parameters `t_j` (j = 0..n2) such that the mean meridian arc length between rings is equal.
-fn equal_meridian_parameters<M: SurfaceMap>(map: &M, n2: usize) -> Vec<f64> {
+pub(crate) fn equal_meridian_parameters<M: SurfaceMap>(map: &M, n2: usize) -> Vec<f64> {
     const SAMPLES: usize = 4096;
     const ANGLES: usize = 48;
     let mut cum = vec![0.0; SAMPLES + 1];

@@ -304,6 +304,130 @@ pub fn write_vts_at(
     .map_err(io_err)
 }
 
+/// A frame read back from a `.vts` that [`write_vts_at`] wrote: the grid, the node
+/// positions and every point array with its components, the seam column dropped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VtsFrame {
+    /// Nodes around.
+    pub n1: usize,
+    /// Rings along.
+    pub n2: usize,
+    /// Node positions, `n1 * n2`.
+    pub points: Vec<[f64; 3]>,
+    /// Point arrays: name, components, values (`components * n1 * n2`, node order).
+    pub arrays: Vec<(String, usize, Vec<f64>)>,
+}
+
+/// Read a `.vts` of [`write_vts_at`] (appended raw binary, UInt64 headers, Float64 or Int32
+/// arrays). Not a general VTK reader: anything else is refused with the reason.
+pub fn read_vts(path: &Path) -> io::Result<VtsFrame> {
+    let bytes = std::fs::read(path)?;
+    let bad = |why: &str| io::Error::new(io::ErrorKind::InvalidData, why.to_string());
+    let marker = b"<AppendedData encoding=\"raw\">";
+    let at = bytes
+        .windows(marker.len())
+        .position(|w| w == marker)
+        .ok_or_else(|| bad("no raw appended data: not a frame written by gastrosim"))?;
+    let header =
+        std::str::from_utf8(&bytes[..at]).map_err(|_| bad("the XML header is not UTF-8"))?;
+    let base = at
+        + marker.len()
+        + bytes[at + marker.len()..]
+            .iter()
+            .position(|&b| b == b'_')
+            .ok_or_else(|| bad("no '_' before the appended data"))?
+        + 1;
+    let attr = |tag: &str, name: &str| -> Option<String> {
+        let key = format!("{name}=\"");
+        let i = tag.find(&key)? + key.len();
+        Some(tag[i..i + tag[i..].find('"')?].to_string())
+    };
+    let extent = header
+        .find("WholeExtent=\"")
+        .and_then(|i| attr(&header[i..], "WholeExtent"))
+        .ok_or_else(|| bad("no WholeExtent"))?;
+    let e: Vec<usize> = extent
+        .split_whitespace()
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    if e.len() != 6 || e[1] == 0 {
+        return Err(bad("a WholeExtent that is not 0 n1 0 n2-1 0 0"));
+    }
+    let (cols, n2) = (e[1] + 1, e[3] + 1);
+    let (n1, n_out) = (cols - 1, cols * n2);
+    let read_block = |offset: usize, ty: &str, count: usize| -> io::Result<Vec<f64>> {
+        let start = base + offset;
+        let len_bytes = bytes
+            .get(start..start + 8)
+            .ok_or_else(|| bad("an array past the end of the file"))?;
+        let len = u64::from_le_bytes(len_bytes.try_into().unwrap()) as usize;
+        let (size, f): (usize, fn(&[u8]) -> f64) = match ty {
+            "Float64" => (8, |b| f64::from_le_bytes(b.try_into().unwrap())),
+            "Int32" => (4, |b| i32::from_le_bytes(b.try_into().unwrap()) as f64),
+            _ => return Err(bad("an array type other than Float64 and Int32")),
+        };
+        if len != size * count {
+            return Err(bad("an array of the wrong length"));
+        }
+        let data = bytes
+            .get(start + 8..start + 8 + len)
+            .ok_or_else(|| bad("an array past the end of the file"))?;
+        Ok(data.chunks_exact(size).map(f).collect())
+    };
+    let mut points = None;
+    let mut arrays = Vec::new();
+    let mut section = "";
+    for line in header.lines() {
+        let t = line.trim();
+        for s in ["<PointData", "<Points", "<FieldData", "<CellData"] {
+            if t.starts_with(s) {
+                section = s;
+            }
+        }
+        if !t.starts_with("<DataArray") {
+            continue;
+        }
+        let ty = attr(t, "type").unwrap_or_default();
+        let name = attr(t, "Name")
+            .unwrap_or_default()
+            .replace("&lt;", "<")
+            .replace("&gt;", ">")
+            .replace("&quot;", "\"")
+            .replace("&apos;", "'")
+            .replace("&amp;", "&");
+        let comps: usize = attr(t, "NumberOfComponents")
+            .and_then(|c| c.parse().ok())
+            .unwrap_or(1);
+        let offset: usize = attr(t, "offset")
+            .and_then(|c| c.parse().ok())
+            .ok_or_else(|| bad("a DataArray without offset"))?;
+        let keep = |v: Vec<f64>, c: usize| -> Vec<f64> {
+            v.chunks_exact(c)
+                .enumerate()
+                .filter(|(k, _)| k % cols != n1)
+                .flat_map(|(_, x)| x.to_vec())
+                .collect()
+        };
+        match section {
+            "<Points" => {
+                let v = keep(read_block(offset, &ty, 3 * n_out)?, 3);
+                points = Some(v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect());
+            }
+            "<PointData" => {
+                let v = keep(read_block(offset, &ty, comps * n_out)?, comps);
+                arrays.push((name, comps, v));
+            }
+            _ => {}
+        }
+    }
+    Ok(VtsFrame {
+        n1,
+        n2,
+        points: points.ok_or_else(|| bad("no Points"))?,
+        arrays,
+    })
+}
+
 /// A ParaView `.pvd` collection of time frames.
 ///
 /// Holds `(time, file)` entries in push order, where `file` is the frame's
@@ -575,6 +699,21 @@ mod tests {
         ];
         let path = dir.0.join("frame.vts");
         write_vts_at(&path, Some(0.1 + 0.2), n1, n2, &pts, &arrays).unwrap();
+
+        // read_vts gives back exactly what was written.
+        let back = read_vts(&path).unwrap();
+        assert_eq!((back.n1, back.n2), (n1, n2));
+        assert_eq!(back.points, pts);
+        assert_eq!(back.arrays[0], ("V".to_string(), 1, s.clone()));
+        assert_eq!(back.arrays[1].0, "u & <disp>");
+        assert_eq!(
+            back.arrays[1].2,
+            v.iter().flatten().copied().collect::<Vec<f64>>()
+        );
+        assert_eq!(
+            back.arrays[2].2,
+            m.iter().map(|&x| x as f64).collect::<Vec<f64>>()
+        );
 
         let bytes = fs::read(&path).unwrap();
         let (header, parsed, bin) = parse(&bytes);

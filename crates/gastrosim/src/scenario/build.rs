@@ -66,8 +66,10 @@ impl Scenario {
             C::Multigrid => Preconditioner::Multigrid,
             C::Ring => Preconditioner::Ring,
             C::Auto => {
-                if self.geometry.kind != GeometryKind::Stomach
-                    && self.time.mode != TimeMode::Electromechanical
+                if matches!(
+                    self.geometry.kind,
+                    GeometryKind::Cylinder | GeometryKind::Revolution | GeometryKind::Sphere
+                ) && self.time.mode != TimeMode::Electromechanical
                 {
                     Preconditioner::Ring
                 } else {
@@ -100,10 +102,10 @@ impl Scenario {
                     upto: b.upto,
                 })
                 .collect(),
-            None if geo.kind == GeometryKind::Stomach => stomach_bands(),
+            None if geo.anatomy() => stomach_bands(),
             None => geometry::thirds(),
         };
-        let sides = if geo.quadrants.unwrap_or(geo.kind == GeometryKind::Stomach) {
+        let sides = if geo.quadrants.unwrap_or(geo.anatomy()) {
             Sides::Quadrants
         } else {
             Sides::None
@@ -144,8 +146,61 @@ impl Scenario {
                     .unwrap_or_else(|| geometry::DEFAULT_STOMACH_NODES_MM.to_vec());
                 geometry::build(&geometry::StomachShape::new(&nodes)?, grid, &bands, sides)?
             }
+            GeometryKind::Mesh => {
+                let mesh = self.mesh_surface()?;
+                let s = geometry::build(&mesh, grid, &bands, sides)?;
+                mesh.check_spacing(mean_spacing(&s))
+                    .map_err(|e| self.mesh_error(e))?;
+                s
+            }
         };
         Ok(s)
+    }
+
+    /// The parametrised mesh of a `kind = "mesh"` geometry.
+    pub fn mesh_surface(&self) -> Result<geometry::MeshSurface, ScenarioError> {
+        let geo = &self.geometry;
+        let file = geo.file.as_deref().unwrap_or_default();
+        let unit = geo.units.unwrap_or_default().cm();
+        let mesh = match file.strip_prefix("builtin:") {
+            Some(name) => crate::meshfile::builtin_mesh(name, unit),
+            None => crate::meshfile::read_mesh(std::path::Path::new(file), unit),
+        }
+        .map_err(|e| invalid("geometry.file", file, e.why))?;
+        geometry::MeshSurface::new(
+            &mesh,
+            &geometry::MeshOptions {
+                start: geo.start_cm,
+                angle_origin: geo.angle_origin_cm,
+                levels: None,
+                anatomy: geo.anatomy(),
+            },
+        )
+        .map_err(|e| self.mesh_error(e))
+    }
+
+    fn mesh_error(&self, e: geometry::MeshError) -> ScenarioError {
+        invalid(
+            "geometry.file",
+            self.geometry.file.as_deref().unwrap_or_default(),
+            e.to_string(),
+        )
+    }
+
+    /// `geometry.file` made absolute against `dir` (the scenario file's folder), so that the
+    /// resolved scenario written to an output folder still finds it.
+    pub fn resolve_paths(&mut self, dir: &std::path::Path) {
+        if let Some(f) = &self.geometry.file {
+            if f.starts_with("builtin:") {
+                return;
+            }
+            let p = std::path::Path::new(f);
+            if p.is_relative() {
+                let joined = dir.join(p);
+                let abs = std::fs::canonicalize(&joined).unwrap_or(joined);
+                self.geometry.file = Some(abs.display().to_string());
+            }
+        }
     }
 
     /// The membrane operator on a reference surface (internal units).
@@ -807,6 +862,22 @@ fn mean_spacings(grid: crate::grid::Grid, x: &[V3]) -> (f64, f64) {
         a / grid.nodes() as f64,
         b / (grid.n1 * (grid.n2 - 1)) as f64,
     )
+}
+
+/// The smaller of a surface's mean node spacings around and along (cm).
+fn mean_spacing(s: &ReferenceSurface) -> f64 {
+    let g = s.grid;
+    let (mut around, mut along) = (0.0, 0.0);
+    for j in 0..g.n2 {
+        for i in 0..g.n1 {
+            around += crate::vec3::norm(crate::vec3::sub(s.x[g.idx(i + 1, j)], s.x[g.idx(i, j)]));
+            if j + 1 < g.n2 {
+                along +=
+                    crate::vec3::norm(crate::vec3::sub(s.x[g.idx(i, j + 1)], s.x[g.idx(i, j)]));
+            }
+        }
+    }
+    (around / (g.n1 * g.n2) as f64).min(along / (g.n1 * (g.n2 - 1)) as f64)
 }
 
 #[cfg(test)]

@@ -13,6 +13,11 @@ pub const BUILTINS: &[(&str, &str, &str)] = &[
         include_str!("../../../../scenarios/inflation.toml"),
     ),
     (
+        "inflation-mesh",
+        "Paper §5.1 on an imported mesh: the built-in segmented-stomach triangulation, inflated to static equilibrium",
+        include_str!("../../../../scenarios/inflation-mesh.toml"),
+    ),
+    (
         "cylinder",
         "A long clamped cylinder under pressure (hoop equilibrium check)",
         include_str!("../../../../scenarios/cylinder.toml"),

@@ -50,8 +50,8 @@ pub use overrides::apply_override;
 pub use parse::ReadScenario;
 pub use schema::{
     BandSpec, BoundarySpec, CellKind, ElectroSpec, EndKind, GeometryKind, GeometrySpec, GridSpec,
-    LayerSpec, Location, OutputSpec, PacemakerSpec, PressureKind, PressureSpec, ProbeSpec,
-    RegionalSpec, Scenario, TimeMode, TimeSpec,
+    LayerSpec, LengthUnit, Location, OutputSpec, PacemakerSpec, PressureKind, PressureSpec,
+    ProbeSpec, RegionalSpec, Scenario, TimeMode, TimeSpec,
 };
 
 #[cfg(test)]

@@ -144,6 +144,48 @@ impl Scenario {
                 }
             }
             GeometryKind::Stomach => {}
+            GeometryKind::Mesh => match geo.file.as_deref() {
+                None | Some("") => {
+                    return Err(invalid(
+                        "geometry.file",
+                        "(missing)",
+                        "required for kind = \"mesh\": an STL, OBJ, PLY, VTP or VTK file".into(),
+                    ))
+                }
+                Some(_) => {
+                    for (key, p) in [
+                        ("geometry.start_cm", geo.start_cm),
+                        ("geometry.angle_origin_cm", geo.angle_origin_cm),
+                    ] {
+                        if let Some(p) = p {
+                            if p.iter().any(|c| !c.is_finite()) {
+                                return Err(invalid(
+                                    key,
+                                    format!("{p:?}"),
+                                    "three finite numbers (cm)".into(),
+                                ));
+                            }
+                        }
+                    }
+                }
+            },
+        }
+        if geo.kind != GeometryKind::Mesh {
+            for (key, given) in [
+                ("file", geo.file.is_some()),
+                ("units", geo.units.is_some()),
+                ("start_cm", geo.start_cm.is_some()),
+                ("angle_origin_cm", geo.angle_origin_cm.is_some()),
+                ("anatomy", geo.anatomy.is_some()),
+            ] {
+                if given {
+                    return Err(invalid(
+                        &format!("geometry.{key}"),
+                        "(given)",
+                        format!("only for kind = \"mesh\", not \"{}\"", kind_name(geo.kind)),
+                    ));
+                }
+            }
         }
         if let Some(bands) = &geo.bands {
             if bands.is_empty() {
@@ -557,5 +599,6 @@ pub(crate) fn kind_name(k: GeometryKind) -> &'static str {
         GeometryKind::Cylinder => "cylinder",
         GeometryKind::Revolution => "revolution",
         GeometryKind::Sphere => "sphere",
+        GeometryKind::Mesh => "mesh",
     }
 }

@@ -96,6 +96,34 @@ pub enum GeometryKind {
     Revolution,
     /// Sphere with two polar openings.
     Sphere,
+    /// A triangulated tube read from a file (`docs/geometry.md`).
+    Mesh,
+}
+
+/// Length unit of a mesh file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum LengthUnit {
+    /// Millimetres (imaging and segmentation tools).
+    #[default]
+    #[serde(rename = "mm")]
+    Mm,
+    /// Centimetres (gastrosim's unit).
+    #[serde(rename = "cm")]
+    Cm,
+    /// Metres.
+    #[serde(rename = "m")]
+    M,
+}
+
+impl LengthUnit {
+    /// Centimetres per unit.
+    pub fn cm(self) -> f64 {
+        match self {
+            Self::Mm => 0.1,
+            Self::Cm => 1.0,
+            Self::M => 100.0,
+        }
+    }
 }
 
 /// `[geometry]`.
@@ -124,9 +152,38 @@ pub struct GeometrySpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bands: Option<Vec<BandSpec>>,
     /// Cross the bands with greater/lesser curvature and anterior/posterior (default: true
-    /// for the stomach, false otherwise).
+    /// for the stomach and a mesh with anatomy, false otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quadrants: Option<bool>,
+    /// Mesh: the file (STL, OBJ, PLY, VTP, VTK), relative to the scenario file's folder, or
+    /// `builtin:segmented-stomach`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    /// Mesh: the file's length unit (default mm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub units: Option<LengthUnit>,
+    /// Mesh: a point (cm) near the start ring (the cardia): the nearer boundary loop starts
+    /// the tube. Default: the loop with the lowest-numbered vertex.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_cm: Option<[f64; 3]>,
+    /// Mesh: a point (cm) on the side where the angle starts (the greater curvature).
+    /// Default: the convex side of the centreline's bend.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle_origin_cm: Option<[f64; 3]>,
+    /// Mesh: the stomach's words, bands and quadrants (default true).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anatomy: Option<bool>,
+}
+
+impl GeometrySpec {
+    /// Whether the surface has the stomach's anatomy (bands, quadrants, words).
+    pub fn anatomy(&self) -> bool {
+        match self.kind {
+            GeometryKind::Stomach => true,
+            GeometryKind::Mesh => self.anatomy.unwrap_or(true),
+            _ => false,
+        }
+    }
 }
 
 /// One along-band.

@@ -1,0 +1,299 @@
+use super::*;
+use crate::geometry::mesh::{tessellate, Tessellation};
+use crate::geometry::{build, MeshOptions, MeshSurface, Sides, StomachShape, SurfaceMap};
+use crate::vec3::{norm, sub};
+use std::fmt::Write as _;
+
+fn stomach() -> StomachShape {
+    StomachShape::new(&crate::geometry::DEFAULT_STOMACH_NODES_MM).unwrap()
+}
+
+fn stomach_mesh(seed: u64) -> TriMesh {
+    tessellate(
+        &stomach(),
+        Tessellation {
+            around: 64,
+            along: 65,
+            jitter: 0.3,
+            seed,
+        },
+    )
+}
+
+/// The reference surface of `mesh` on a 32² grid, with the stomach's regions.
+fn surface(mesh: &TriMesh) -> crate::geometry::ReferenceSurface {
+    let s = MeshSurface::new(
+        mesh,
+        &MeshOptions {
+            anatomy: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    build(
+        &s,
+        Grid::new(32, 32),
+        &crate::geometry::thirds(),
+        Sides::Quadrants,
+    )
+    .unwrap()
+}
+
+fn max_distance(a: &[V3], b: &[V3]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| norm(sub(*p, *q)))
+        .fold(0.0, f64::max)
+}
+
+/// The mesh in every format the readers take, written by other writers than ours where a
+/// crate has one (stl_io, vtkio) and by hand for the text formats.
+fn write_all_formats(mesh: &TriMesh, dir: &Path, mm: f64) -> Vec<std::path::PathBuf> {
+    let mut files = Vec::new();
+    let v = |p: &V3| p.map(|c| c * mm);
+    // Binary STL (stl_io's writer).
+    let tris: Vec<stl_io::Triangle> = mesh
+        .triangles
+        .iter()
+        .map(|t| stl_io::Triangle {
+            normal: stl_io::Normal::new([0.0, 0.0, 0.0]),
+            vertices: t.map(|k| stl_io::Vertex::new(v(&mesh.vertices[k]).map(|c| c as f32))),
+        })
+        .collect();
+    let p = dir.join("binary.stl");
+    stl_io::write_stl(&mut std::fs::File::create(&p).unwrap(), tris.iter()).unwrap();
+    files.push(p);
+    // ASCII STL.
+    let mut s = String::from("solid test\n");
+    for t in &mesh.triangles {
+        s.push_str("facet normal 0 0 0\nouter loop\n");
+        for &k in t {
+            let q = v(&mesh.vertices[k]);
+            // f32 values, as binary STL holds them.
+            let _ = writeln!(s, "vertex {} {} {}", q[0] as f32, q[1] as f32, q[2] as f32);
+        }
+        s.push_str("endloop\nendfacet\n");
+    }
+    s.push_str("endsolid test\n");
+    let p = dir.join("ascii.stl");
+    std::fs::write(&p, s).unwrap();
+    files.push(p);
+    // OBJ, with quads where two triangles share a diagonal (split again on reading).
+    let mut s = String::from("# test\no stomach\n");
+    for q in &mesh.vertices {
+        let q = v(q);
+        let _ = writeln!(s, "v {:.9e} {:.9e} {:.9e}", q[0], q[1], q[2]);
+    }
+    for t in &mesh.triangles {
+        let _ = writeln!(s, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
+    }
+    let p = dir.join("mesh.obj");
+    std::fs::write(&p, s).unwrap();
+    files.push(p);
+    // Binary PLY (ours), ASCII PLY (by hand, doubles).
+    let p = dir.join("binary.ply");
+    write_ply(&mut std::fs::File::create(&p).unwrap(), mesh, mm).unwrap();
+    files.push(p);
+    let mut s = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nelement face {}\nproperty list uchar uint vertex_indices\nend_header\n",
+        mesh.vertices.len(),
+        mesh.triangles.len()
+    );
+    for q in &mesh.vertices {
+        let q = v(q);
+        let _ = writeln!(s, "{:.9e} {:.9e} {:.9e}", q[0], q[1], q[2]);
+    }
+    for t in &mesh.triangles {
+        let _ = writeln!(s, "3 {} {} {}", t[0], t[1], t[2]);
+    }
+    let p = dir.join("ascii.ply");
+    std::fs::write(&p, s).unwrap();
+    files.push(p);
+    // VTK legacy (ASCII) and XML PolyData (binary, base64), both by vtkio.
+    let piece = vtkio::model::PolyDataPiece {
+        points: mesh
+            .vertices
+            .iter()
+            .flat_map(v)
+            .collect::<Vec<f64>>()
+            .into(),
+        polys: Some(vtkio::model::VertexNumbers::Legacy {
+            num_cells: mesh.triangles.len() as u32,
+            vertices: mesh
+                .triangles
+                .iter()
+                .flat_map(|t| [3, t[0] as u32, t[1] as u32, t[2] as u32])
+                .collect(),
+        }),
+        ..Default::default()
+    };
+    for (name, legacy) in [("legacy.vtk", true), ("mesh.vtp", false)] {
+        let vtk = vtkio::Vtk {
+            version: vtkio::model::Version::new((
+                if legacy { 4 } else { 1 },
+                if legacy { 2 } else { 0 },
+            )),
+            title: "test".into(),
+            byte_order: vtkio::model::ByteOrder::LittleEndian,
+            data: vtkio::model::DataSet::inline(piece.clone()),
+            file_path: None,
+        };
+        let p = dir.join(name);
+        if legacy {
+            vtk.export_ascii(&p).unwrap();
+        } else {
+            vtk.export(&p).unwrap();
+        }
+        files.push(p);
+    }
+    files
+}
+
+#[test]
+fn every_format_in_mm_or_cm_gives_the_same_surface() {
+    let mesh = stomach_mesh(5);
+    let reference = surface(&mesh);
+    let dir = tempfile::tempdir().unwrap();
+    for (unit_per_cm, cm_per_unit) in [(10.0, 0.1), (1.0, 1.0)] {
+        for f in write_all_formats(&mesh, dir.path(), unit_per_cm) {
+            let read =
+                read_mesh(&f, cm_per_unit).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            assert_eq!(
+                read.triangles.len(),
+                mesh.triangles.len(),
+                "{}",
+                f.display()
+            );
+            let d = max_distance(&surface(&read).x, &reference.x);
+            // f32 coordinates (STL, binary PLY): 6e-8 relative of 10 cm.
+            assert!(d < 2e-5, "{}: {d:e} cm", f.display());
+        }
+    }
+}
+
+#[test]
+fn other_triangulations_and_vertex_noise_give_the_same_surface_within_tolerance() {
+    let reference = surface(&stomach_mesh(5));
+    let vol = reference.volume();
+    // Another triangulation of the same shape.
+    let other = surface(&stomach_mesh(77));
+    let d = max_distance(&other.x, &reference.x);
+    let dv = (other.volume() / vol - 1.0).abs();
+    // Noise: every vertex moved by up to 0.2 mm in each direction, a tenth of the mesh edge.
+    let mut noisy = stomach_mesh(5);
+    let mut rng = crate::rng::SplitMix64(9);
+    for p in &mut noisy.vertices {
+        for c in p.iter_mut() {
+            *c += 0.02 * rng.symmetric();
+        }
+    }
+    let n = surface(&noisy);
+    let dn = max_distance(&n.x, &reference.x);
+    let dvn = (n.volume() / vol - 1.0).abs();
+    eprintln!("other triangulation: {d:.3e} cm, volume {dv:.2e}; noise 0.2 mm: {dn:.3e} cm, volume {dvn:.2e}");
+    // The grid spacing here is about 0.8 cm; the mesh edge about 0.4 cm.
+    assert!(d < 0.05 && dv < 2e-3, "{d} {dv}");
+    assert!(dn < 0.05 && dvn < 2e-3, "{dn} {dvn}");
+}
+
+#[test]
+fn unreadable_files_say_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = read_mesh(&dir.path().join("none.stl"), 1.0)
+        .unwrap_err()
+        .why;
+    assert!(e.contains("No such file"), "{e}");
+    let p = dir.path().join("mesh.xyz");
+    std::fs::write(&p, "1 2 3").unwrap();
+    let e = read_mesh(&p, 1.0).unwrap_err().why;
+    assert_eq!(
+        e,
+        "unknown extension 'xyz': the formats read are stl, obj, ply, vtp, vtk"
+    );
+    for (name, text) in [
+        (
+            "bad.ply",
+            "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n",
+        ),
+        ("bad.vtp", "<VTKFile type=\"PolyData\">"),
+        ("bad.obj", "v 1 2\nf 1 2 3\n"),
+    ] {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        let e = read_mesh(&p, 1.0).unwrap_err().why;
+        assert!(!e.contains('\n') && !e.is_empty(), "{name}: {e}");
+    }
+    let e = builtin_mesh("liver", 0.1).unwrap_err().why;
+    assert_eq!(
+        e,
+        "no built-in mesh 'liver' (there is builtin:segmented-stomach)"
+    );
+}
+
+#[test]
+fn the_example_mesh_is_the_documented_tessellation() {
+    let mesh = tessellate(&stomach(), EXAMPLE_TESSELLATION);
+    let mut bytes = Vec::new();
+    write_ply(&mut bytes, &mesh, 10.0).unwrap();
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/meshes/segmented-stomach.ply"
+    );
+    if std::env::var_os("GASTROSIM_WRITE_EXAMPLE_MESH").is_some() {
+        std::fs::write(path, &bytes).unwrap();
+    }
+    assert!(
+        BUILTIN_MESHES[0].1 == bytes.as_slice(),
+        "examples/meshes/segmented-stomach.ply is not the tessellation of EXAMPLE_TESSELLATION: regenerate it with GASTROSIM_WRITE_EXAMPLE_MESH=1 cargo test -p gastrosim --lib the_example_mesh"
+    );
+    let read = builtin_mesh("segmented-stomach", 0.1).unwrap();
+    assert_eq!(read.triangles, mesh.triangles);
+}
+
+#[test]
+fn a_grid_surface_written_as_stl_and_vtp_reads_back() {
+    let s = build(
+        &stomach(),
+        Grid::new(24, 20),
+        &crate::geometry::thirds(),
+        Sides::None,
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let stl = dir.path().join("s.stl");
+    write_stl(
+        &mut std::fs::File::create(&stl).unwrap(),
+        s.grid,
+        &s.x,
+        10.0,
+    )
+    .unwrap();
+    let vtp = dir.path().join("s.vtp");
+    let ids: Vec<f64> = (0..s.x.len()).map(|k| k as f64).collect();
+    write_vtp(
+        &mut std::fs::File::create(&vtp).unwrap(),
+        s.grid,
+        &s.x,
+        10.0,
+        &[("node", &ids)],
+    )
+    .unwrap();
+    for (p, tol) in [(&stl, 1e-5), (&vtp, 1e-8)] {
+        let m = read_mesh(p, 0.1).unwrap();
+        assert_eq!(m.triangles.len(), 2 * 24 * 19);
+        // Every grid node is a vertex of the file (STL merges its repeated corners).
+        for x in &s.x {
+            let best = m
+                .vertices
+                .iter()
+                .map(|v| norm(sub(*v, *x)))
+                .fold(f64::INFINITY, f64::min);
+            assert!(best < tol, "{}: {best}", p.display());
+        }
+        // And it imports as the same tube.
+        let back = MeshSurface::new(&m, &MeshOptions::default()).unwrap();
+        let mid = back.point(0.0, 0.5);
+        assert!(mid.iter().all(|c| c.is_finite()));
+        assert!((back.along_cm(1.0) / s.s2_cm[19] - 1.0).abs() < 0.05);
+    }
+}
