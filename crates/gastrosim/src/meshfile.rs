@@ -14,7 +14,7 @@ use std::io::Write;
 use std::path::Path;
 
 /// The largest mesh file read (bytes).
-pub const MAX_FILE_BYTES: u64 = 2 << 30;
+pub const MAX_FILE_BYTES: u64 = 1 << 30;
 
 /// A mesh file that cannot be read, with the reason in one line.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -210,6 +210,11 @@ pub(super) fn check(mesh: &TriMesh, start: Option<V3>) -> Result<Tube, MeshError
             seen[v] = true;
             l.push(v);
             v = next[v];
+            if v == usize::MAX {
+                return Err(MeshError::NonManifoldVertex {
+                    vertex: at(mesh, original_index[*l.last().unwrap()]),
+                });
+            }
         }
         loops.push(l);
     }
