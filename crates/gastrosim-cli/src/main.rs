@@ -327,7 +327,15 @@ fn surface_cmd(
                             n.starts_with("frame_") && n.ends_with(".vts")
                         })
                         .collect();
-                    frames.sort();
+                    // By frame number (frame_10000 after frame_9999).
+                    let number = |p: &PathBuf| -> u64 {
+                        p.file_stem()
+                            .and_then(|n| n.to_str())
+                            .and_then(|n| n.strip_prefix("frame_"))
+                            .and_then(|n| n.parse().ok())
+                            .unwrap_or(0)
+                    };
+                    frames.sort_by_key(number);
                     frames.pop().ok_or_else(|| {
                         bad(format!(
                             "--from {}: no frame_NNNN.vts in {}",
@@ -376,6 +384,7 @@ fn surface_cmd(
             &gastrosim::geometry::TriMesh {
                 vertices: x.clone(),
                 triangles: meshfile::grid_triangles(grid),
+                point_data: Vec::new(),
             },
             per_cm,
         ),

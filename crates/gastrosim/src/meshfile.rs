@@ -50,18 +50,33 @@ pub fn read_mesh(path: &Path, cm_per_unit: f64) -> Result<TriMesh, MeshFileError
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
         .unwrap_or_default();
-    let mut mesh = match ext.as_str() {
-        "stl" => read_stl(path)?,
-        "obj" => read_obj(path)?,
-        "ply" => read_ply(path)?,
-        "vtp" | "vtk" => read_vtk(path)?,
-        _ => {
-            return Err(bad(format!(
-                "unknown extension '{ext}': the formats read are {}",
-                EXTENSIONS.join(", ")
-            )))
-        }
-    };
+    if !EXTENSIONS.contains(&ext.as_str()) {
+        return Err(bad(format!(
+            "unknown extension '{ext}': the formats read are {}",
+            EXTENSIONS.join(", ")
+        )));
+    }
+    if ext == "vtp" || ext == "vtk" {
+        check_vtk_counts(path, meta.len())?;
+    }
+    // The crates' readers may panic on a malformed file: that is an unreadable file too,
+    // reported in one line (the panic's own message is not printed).
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let read = std::panic::catch_unwind(|| match ext.as_str() {
+        "stl" => read_stl(path),
+        "obj" => read_obj(path),
+        "ply" => read_ply(path),
+        _ => read_vtk(path),
+    });
+    std::panic::set_hook(hook);
+    let read = read.unwrap_or_else(|_| {
+        Err(bad(format!(
+            "the {} reader failed on this file: it is malformed or truncated",
+            ext.to_ascii_uppercase()
+        )))
+    });
+    let mut mesh = merge_coincident(read?);
     for p in &mut mesh.vertices {
         for c in p.iter_mut() {
             *c *= cm_per_unit;
@@ -73,12 +88,87 @@ pub fn read_mesh(path: &Path, cm_per_unit: f64) -> Result<TriMesh, MeshFileError
     Ok(mesh)
 }
 
+/// The counts a VTK file declares, checked before its reader allocates for them: at most
+/// [`crate::geometry::mesh::MAX_TRIANGLES`] cells and three times as many points, and (legacy
+/// files) no more numbers than the file has room for.
+fn check_vtk_counts(path: &Path, bytes: u64) -> Result<(), MeshFileError> {
+    use std::io::Read;
+    let mut head = Vec::new();
+    std::fs::File::open(path)
+        .map_err(bad)?
+        .take(1 << 20)
+        .read_to_end(&mut head)
+        .map_err(bad)?;
+    let text = String::from_utf8_lossy(&head);
+    let limit = crate::geometry::mesh::MAX_TRIANGLES as u64;
+    let mut words = text.split_ascii_whitespace().peekable();
+    while let Some(w) = words.next() {
+        let n: Option<u64> = match w {
+            "POINTS" | "POLYGONS" | "TRIANGLE_STRIPS" | "CELLS" | "POINT_DATA" | "CELL_DATA" => {
+                words.peek().and_then(|n| n.parse().ok())
+            }
+            _ => {
+                let attr = [
+                    "NumberOfPoints=\"",
+                    "NumberOfPolys=\"",
+                    "NumberOfStrips=\"",
+                    "NumberOfCells=\"",
+                ];
+                attr.iter()
+                    .find_map(|a| w.strip_prefix(a))
+                    .and_then(|v| v.trim_end_matches(['"', '>', '/']).parse().ok())
+            }
+        };
+        if let Some(n) = n {
+            let legacy = !w.contains('=');
+            if n > 3 * limit || (legacy && n > bytes) {
+                return Err(bad(format!(
+                    "{w} {n}: more than the file can hold or than {limit} triangles need (a malformed file, or decimate the mesh)",
+                    w = w.trim_end_matches(|c: char| c.is_ascii_digit() || c == '"')
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Vertices with bitwise equal coordinates merged (OBJ groups and VTK pieces repeat the
+/// vertices they share); each merged vertex keeps the point data of its first copy.
+fn merge_coincident(mesh: TriMesh) -> TriMesh {
+    let key = |p: &V3| p.map(|c| if c == 0.0 { 0u64 } else { c.to_bits() });
+    let mut index: std::collections::HashMap<[u64; 3], usize> = Default::default();
+    let mut map = Vec::with_capacity(mesh.vertices.len());
+    let mut keep = Vec::new();
+    for (v, p) in mesh.vertices.iter().enumerate() {
+        let k = *index.entry(key(p)).or_insert_with(|| {
+            keep.push(v);
+            keep.len() - 1
+        });
+        map.push(k);
+    }
+    // Nothing to merge, or an index past the vertices (the checks name it as the file has it).
+    let n = mesh.vertices.len();
+    if keep.len() == n || mesh.triangles.iter().flatten().any(|&v| v >= n) {
+        return mesh;
+    }
+    TriMesh {
+        vertices: keep.iter().map(|&v| mesh.vertices[v]).collect(),
+        triangles: mesh.triangles.iter().map(|t| t.map(|v| map[v])).collect(),
+        point_data: mesh
+            .point_data
+            .into_iter()
+            .map(|(n, vals)| (n, keep.iter().map(|&v| vals[v]).collect()))
+            .collect(),
+    }
+}
+
 fn read_stl(path: &Path) -> Result<TriMesh, MeshFileError> {
     let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(bad)?);
     let m = stl_io::read_stl(&mut f).map_err(|e| bad(format!("not a readable STL file: {e}")))?;
     Ok(TriMesh {
         vertices: m.vertices.iter().map(|v| v.0.map(|c| c as f64)).collect(),
         triangles: m.faces.iter().map(|f| f.vertices).collect(),
+        point_data: Vec::new(),
     })
 }
 
@@ -159,6 +249,22 @@ fn parse_ply(f: &mut impl std::io::Read) -> Result<TriMesh, MeshFileError> {
         }
         mesh.vertices.push(p);
     }
+    // Every other scalar vertex property is a per-vertex array (labels, for example).
+    if let Some(first) = verts.first() {
+        let mut names: Vec<&String> = first
+            .iter()
+            .filter(|(n, p)| !["x", "y", "z"].contains(&n.as_str()) && scalar(p).is_some())
+            .map(|(n, _)| n)
+            .collect();
+        names.sort();
+        for name in names {
+            let values: Option<Vec<f64>> =
+                verts.iter().map(|v| v.get(name).and_then(scalar)).collect();
+            if let Some(values) = values {
+                mesh.point_data.push((name.clone(), values));
+            }
+        }
+    }
     let faces = ply
         .payload
         .get("face")
@@ -197,6 +303,7 @@ fn read_vtk(path: &Path) -> Result<TriMesh, MeshFileError> {
             )),
         };
     let mut mesh = TriMesh::default();
+    let mut arrays: Option<Vec<(String, Vec<f64>)>> = None;
     for piece in pieces {
         let p: PolyDataPiece = piece
             .into_loaded_piece_data(Some(path))
@@ -208,6 +315,31 @@ fn read_vtk(path: &Path) -> Result<TriMesh, MeshFileError> {
             .ok_or_else(|| bad("the points are not numbers"))?;
         mesh.vertices
             .extend(pts.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        // One-component point arrays; kept when every piece has them.
+        let n = pts.len() / 3;
+        let mut here: Vec<(String, Vec<f64>)> = Vec::new();
+        for a in &p.data.point {
+            if let vtkio::model::Attribute::DataArray(d) = a {
+                if d.elem.num_comp() == 1 {
+                    if let Some(v) = d.data.clone().cast_into::<f64>() {
+                        if v.len() == n {
+                            here.push((d.name.clone(), v));
+                        }
+                    }
+                }
+            }
+        }
+        arrays = Some(match arrays {
+            None => here,
+            Some(before) => before
+                .into_iter()
+                .filter_map(|(name, mut v)| {
+                    let more = here.iter().find(|(n2, _)| *n2 == name)?;
+                    v.extend_from_slice(&more.1);
+                    Some((name, v))
+                })
+                .collect(),
+        });
         let cells = |v: VertexNumbers| -> Vec<Vec<usize>> {
             let (conn, offs) = v.into_xml();
             let mut out = Vec::with_capacity(offs.len());
@@ -241,6 +373,7 @@ fn read_vtk(path: &Path) -> Result<TriMesh, MeshFileError> {
             }
         }
     }
+    mesh.point_data = arrays.unwrap_or_default();
     Ok(mesh)
 }
 
@@ -397,6 +530,11 @@ pub fn write_vtp(
     if !arrays.is_empty() {
         writeln!(out, "<PointData>")?;
         for (name, v) in arrays {
+            let name = name
+                .replace('&', "&amp;")
+                .replace('<', "&lt;")
+                .replace('>', "&gt;")
+                .replace('"', "&quot;");
             writeln!(
                 out,
                 "<DataArray type=\"Float64\" Name=\"{name}\" format=\"ascii\">"

@@ -78,7 +78,7 @@ fn write_all_formats(mesh: &TriMesh, dir: &Path, mm: f64) -> Vec<std::path::Path
     let p = dir.join("ascii.stl");
     std::fs::write(&p, s).unwrap();
     files.push(p);
-    // OBJ, with quads where two triangles share a diagonal (split again on reading).
+    // OBJ, triangles.
     let mut s = String::from("# test\no stomach\n");
     for q in &mesh.vertices {
         let q = v(q);
@@ -295,5 +295,255 @@ fn a_grid_surface_written_as_stl_and_vtp_reads_back() {
         let mid = back.point(0.0, 0.5);
         assert!(mid.iter().all(|c| c.is_finite()));
         assert!((back.along_cm(1.0) / s.s2_cm[19] - 1.0).abs() < 0.05);
+    }
+}
+
+#[test]
+fn labels_are_read_from_ply_and_vtp_and_become_the_regions() {
+    use crate::geometry::Cylinder;
+    // A cylinder of 9 cm labelled by thirds along: 10, 20, 30.
+    let mesh = tessellate(
+        &Cylinder::new(2.0, 9.0),
+        Tessellation {
+            around: 48,
+            along: 37,
+            jitter: 0.3,
+            seed: 3,
+        },
+    );
+    let label = |p: &V3| 10.0 * (1.0 + (p[2] / 3.0).floor().min(2.0));
+    let dir = tempfile::tempdir().unwrap();
+    let mut text = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty int label\nproperty float quality\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        mesh.vertices.len(),
+        mesh.triangles.len()
+    );
+    for p in &mesh.vertices {
+        let _ = writeln!(text, "{} {} {} {} 0.5", p[0], p[1], p[2], label(p));
+    }
+    for t in &mesh.triangles {
+        let _ = writeln!(text, "3 {} {} {}", t[0], t[1], t[2]);
+    }
+    let ply = dir.path().join("labelled.ply");
+    std::fs::write(&ply, text).unwrap();
+    let labels: Vec<f64> = mesh.vertices.iter().map(label).collect();
+    let mut piece = vtkio::model::PolyDataPiece {
+        points: mesh
+            .vertices
+            .iter()
+            .flatten()
+            .copied()
+            .collect::<Vec<f64>>()
+            .into(),
+        polys: Some(vtkio::model::VertexNumbers::Legacy {
+            num_cells: mesh.triangles.len() as u32,
+            vertices: mesh
+                .triangles
+                .iter()
+                .flat_map(|t| [3, t[0] as u32, t[1] as u32, t[2] as u32])
+                .collect(),
+        }),
+        ..Default::default()
+    };
+    piece
+        .data
+        .point
+        .push(vtkio::model::Attribute::scalars("label", 1).with_data(labels.clone()));
+    let vtp = dir.path().join("labelled.vtp");
+    vtkio::Vtk {
+        version: vtkio::model::Version::new((1, 0)),
+        title: "labels".into(),
+        byte_order: vtkio::model::ByteOrder::LittleEndian,
+        data: vtkio::model::DataSet::inline(piece),
+        file_path: None,
+    }
+    .export(&vtp)
+    .unwrap();
+
+    for f in [&ply, &vtp] {
+        let m = read_mesh(f, 1.0).unwrap();
+        let names: Vec<&String> = m.point_data.iter().map(|(n, _)| n).collect();
+        let arr = &m
+            .point_data
+            .iter()
+            .find(|(n, _)| n == "label")
+            .unwrap_or_else(|| panic!("{}: {names:?}", f.display()))
+            .1;
+        assert_eq!(arr, &labels, "{}", f.display());
+        let s = MeshSurface::new(
+            &m,
+            &MeshOptions {
+                angle_origin: Some([10.0, 0.0, 4.5]),
+                region_array: Some("label".into()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let g = Grid::new(24, 19);
+        let surf = build(&s, g, &crate::geometry::thirds(), Sides::None).unwrap();
+        let (region, names) = s.label_regions(&surf.x).unwrap();
+        assert_eq!(names, ["label-10", "label-20", "label-30"]);
+        // Every node more than a mesh edge (0.26 cm) from a band boundary has its band.
+        let mut checked = 0;
+        for (k, p) in surf.x.iter().enumerate() {
+            let z = p[2];
+            if (z - 3.0).abs() > 0.3 && (z - 6.0).abs() > 0.3 {
+                assert_eq!(
+                    region[k] as usize,
+                    (z / 3.0).floor().min(2.0) as usize,
+                    "z = {z}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 300, "{checked}");
+    }
+
+    // Through a scenario: named regions, and the errors.
+    let base = format!(
+        "name = \"l\"\n[geometry]\nkind = \"mesh\"\nfile = \"{}\"\nunits = \"cm\"\nangle_origin_cm = [10.0, 0.0, 4.5]\nregion_array = \"label\"\n[grid]\naround = 24\nalong = 19\n",
+        vtp.display()
+    );
+    let scn = crate::scenario::Scenario::from_toml(&base, None, &[]).unwrap();
+    let surf = scn.reference_surface().unwrap();
+    assert_eq!(surf.region_names, ["label-10", "label-20", "label-30"]);
+    let named = crate::scenario::Scenario::from_toml(
+        &base,
+        None,
+        &["geometry.region_names=[\"fundus\", \"body\", \"antrum\"]".into()],
+    )
+    .unwrap();
+    assert_eq!(
+        named.reference_surface().unwrap().region_names,
+        ["fundus", "body", "antrum"]
+    );
+    let e = crate::scenario::Scenario::from_toml(
+        &base,
+        None,
+        &["geometry.region_names=[\"a\"]".into()],
+    )
+    .unwrap()
+    .reference_surface()
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains(
+            "geometry.region_names = 1 names: the labels of geometry.region_array are 3 values"
+        ),
+        "{e}"
+    );
+    let e = crate::scenario::Scenario::from_toml(
+        &base,
+        None,
+        &["geometry.region_array=\"tissue\"".into()],
+    )
+    .unwrap()
+    .reference_surface()
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains(
+            "geometry.region_array = tissue: the file has no such per-vertex array (it has: label)"
+        ),
+        "{e}"
+    );
+    let e = crate::scenario::Scenario::from_toml(&base, None, &["geometry.quadrants=true".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("not with geometry.bands or geometry.quadrants"),
+        "{e}"
+    );
+    // A label that is not an integer.
+    let e = MeshSurface::new(
+        &TriMesh {
+            point_data: vec![("label".into(), vec![0.5; mesh.vertices.len()])],
+            ..mesh.clone()
+        },
+        &MeshOptions {
+            angle_origin: Some([10.0, 0.0, 4.5]),
+            region_array: Some("label".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("has the label 0.5, not an integer"), "{e}");
+}
+
+#[test]
+fn obj_groups_and_quads_are_one_surface() {
+    // A cylinder of quads in two OBJ groups: tobj gives each group its own vertices, which
+    // the reader merges; the quads are split into triangles.
+    let (n1, n2) = (16, 9);
+    let mut s = String::new();
+    for j in 0..n2 {
+        for i in 0..n1 {
+            let th = 2.0 * std::f64::consts::PI * i as f64 / n1 as f64;
+            let _ = writeln!(s, "v {} {} {}", 2.0 * th.cos(), 2.0 * th.sin(), j as f64);
+        }
+    }
+    for j in 0..n2 - 1 {
+        if j == 0 || j == 4 {
+            let _ = writeln!(s, "g part{j}");
+        }
+        for i in 0..n1 {
+            let v = |i: usize, j: usize| (i % n1) + n1 * j + 1;
+            let _ = writeln!(
+                s,
+                "f {} {} {} {}",
+                v(i, j),
+                v(i + 1, j),
+                v(i + 1, j + 1),
+                v(i, j + 1)
+            );
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("groups.obj");
+    std::fs::write(&p, s).unwrap();
+    let m = read_mesh(&p, 1.0).unwrap();
+    assert_eq!(m.vertices.len(), n1 * n2);
+    assert_eq!(m.triangles.len(), 2 * n1 * (n2 - 1));
+    MeshSurface::new(
+        &m,
+        &MeshOptions {
+            angle_origin: Some([10.0, 0.0, 4.0]),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+}
+
+#[test]
+fn malformed_vtk_files_are_refused_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        // Counts that no file of this size holds: refused before the reader allocates.
+        (
+            "huge.vtk",
+            "# vtk DataFile Version 4.2\nx\nASCII\nDATASET POLYDATA\nPOINTS 1000000000 float\n0 0 0\n",
+            "POINTS 1000000000: more than the file can hold",
+        ),
+        (
+            "huge.vtp",
+            "<VTKFile type=\"PolyData\"><PolyData><Piece NumberOfPoints=\"99999999999\" NumberOfPolys=\"1\">",
+            "NumberOfPoints=",
+        ),
+        // Inconsistent cell counts, which panic inside the reader.
+        (
+            "cells.vtk",
+            "# vtk DataFile Version 4.2\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n0 0 0 1 0 0 0 1 0\nPOLYGONS 2 4\n3 0 1 2\n",
+            "",
+        ),
+    ];
+    for (name, text, needle) in cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        let e = read_mesh(&p, 1.0).unwrap_err().why;
+        assert!(
+            e.contains(needle) && !e.contains('\n') && !e.is_empty(),
+            "{name}: {e}"
+        );
     }
 }

@@ -350,28 +350,32 @@ pub fn read_vts(path: &Path) -> io::Result<VtsFrame> {
         .split_whitespace()
         .filter_map(|v| v.parse().ok())
         .collect();
-    if e.len() != 6 || e[1] == 0 {
+    if e.len() != 6 || e[0] != 0 || e[2] != 0 || e[4] != 0 || e[5] != 0 || e[1] == 0 {
         return Err(bad("a WholeExtent that is not 0 n1 0 n2-1 0 0"));
     }
-    let (cols, n2) = (e[1] + 1, e[3] + 1);
-    let (n1, n_out) = (cols - 1, cols * n2);
+    let (cols, n2) = (e[1].saturating_add(1), e[3].saturating_add(1));
+    let n1 = cols - 1;
+    // Every point takes 24 bytes of the file: a larger extent is not this file's.
+    let n_out = cols
+        .checked_mul(n2)
+        .filter(|&n| n.saturating_mul(24) <= bytes.len())
+        .ok_or_else(|| bad("a WholeExtent larger than the file"))?;
     let read_block = |offset: usize, ty: &str, count: usize| -> io::Result<Vec<f64>> {
-        let start = base + offset;
-        let len_bytes = bytes
-            .get(start..start + 8)
-            .ok_or_else(|| bad("an array past the end of the file"))?;
+        let past = || bad("an array past the end of the file");
+        let start = base.checked_add(offset).ok_or_else(past)?;
+        let len_bytes = bytes.get(start..start.saturating_add(8)).ok_or_else(past)?;
         let len = u64::from_le_bytes(len_bytes.try_into().unwrap()) as usize;
         let (size, f): (usize, fn(&[u8]) -> f64) = match ty {
             "Float64" => (8, |b| f64::from_le_bytes(b.try_into().unwrap())),
             "Int32" => (4, |b| i32::from_le_bytes(b.try_into().unwrap()) as f64),
             _ => return Err(bad("an array type other than Float64 and Int32")),
         };
-        if len != size * count {
+        if Some(len) != size.checked_mul(count) {
             return Err(bad("an array of the wrong length"));
         }
         let data = bytes
-            .get(start + 8..start + 8 + len)
-            .ok_or_else(|| bad("an array past the end of the file"))?;
+            .get(start + 8..(start + 8).saturating_add(len))
+            .ok_or_else(past)?;
         Ok(data.chunks_exact(size).map(f).collect())
     };
     let mut points = None;
@@ -398,6 +402,9 @@ pub fn read_vts(path: &Path) -> io::Result<VtsFrame> {
         let comps: usize = attr(t, "NumberOfComponents")
             .and_then(|c| c.parse().ok())
             .unwrap_or(1);
+        if !(1..=9).contains(&comps) {
+            return Err(bad("NumberOfComponents not in 1 … 9"));
+        }
         let offset: usize = attr(t, "offset")
             .and_then(|c| c.parse().ok())
             .ok_or_else(|| bad("a DataArray without offset"))?;

@@ -148,9 +148,27 @@ impl Scenario {
             }
             GeometryKind::Mesh => {
                 let mesh = self.mesh_surface()?;
-                let s = geometry::build(&mesh, grid, &bands, sides)?;
+                let mut s = geometry::build(&mesh, grid, &bands, sides)?;
                 mesh.check_spacing(mean_spacing(&s))
                     .map_err(|e| self.mesh_error(e))?;
+                if let Some((region, mut names)) = mesh.label_regions(&s.x) {
+                    if let Some(given) = &geo.region_names {
+                        if given.len() != names.len() {
+                            return Err(invalid(
+                                "geometry.region_names",
+                                format!("{} names", given.len()),
+                                format!(
+                                    "the labels of geometry.region_array are {} values ({}): give one name each, in increasing order of the label",
+                                    names.len(),
+                                    names.join(", ")
+                                ),
+                            ));
+                        }
+                        names = given.clone();
+                    }
+                    s.region = region;
+                    s.region_names = names;
+                }
                 s
             }
         };
@@ -174,17 +192,35 @@ impl Scenario {
                 angle_origin: geo.angle_origin_cm,
                 levels: None,
                 anatomy: geo.anatomy(),
+                region_array: geo.region_array.clone(),
             },
         )
         .map_err(|e| self.mesh_error(e))
     }
 
     fn mesh_error(&self, e: geometry::MeshError) -> ScenarioError {
-        invalid(
-            "geometry.file",
-            self.geometry.file.as_deref().unwrap_or_default(),
-            e.to_string(),
-        )
+        use geometry::MeshError as E;
+        let geo = &self.geometry;
+        match &e {
+            E::OriginOnAxis { .. } => invalid(
+                "geometry.angle_origin_cm",
+                format!("{:?}", geo.angle_origin_cm.unwrap_or_default()),
+                e.to_string().replacen("geometry.angle_origin_cm ", "", 1),
+            ),
+            E::NoRegionArray { .. } | E::BadLabel { .. } => invalid(
+                "geometry.region_array",
+                geo.region_array.clone().unwrap_or_default(),
+                e.to_string()
+                    .split_once(": ")
+                    .map(|(_, r)| r.to_string())
+                    .unwrap_or_default(),
+            ),
+            _ => invalid(
+                "geometry.file",
+                geo.file.as_deref().unwrap_or_default(),
+                e.to_string(),
+            ),
+        }
     }
 
     /// `geometry.file` made absolute against `dir` (the scenario file's folder), so that the

@@ -112,6 +112,20 @@ pub const KEY_TABLE: &[Key] = &[
         "true",
     ),
     k(
+        "geometry.region_array",
+        "—",
+        "the name of a per-vertex array of integer labels (PLY vertex property, VTK/VTP point array)",
+        "regions from the file's labels (each grid node takes its nearest vertex's) instead of bands and quadrants",
+        "(none: bands × quadrants)",
+    ),
+    k(
+        "geometry.region_names",
+        "—",
+        "one unique name per distinct label, in increasing order of the label",
+        "names of the label regions",
+        "`label-<value>`",
+    ),
+    k(
         "grid.around",
         "nodes",
         "8 … 8192",

@@ -170,6 +170,33 @@ impl Scenario {
                 }
             },
         }
+        if geo.region_names.is_some() && geo.region_array.is_none() {
+            return Err(invalid(
+                "geometry.region_names",
+                "(given)",
+                "only with geometry.region_array".into(),
+            ));
+        }
+        if geo.region_array.is_some() && (geo.bands.is_some() || geo.quadrants.is_some()) {
+            return Err(invalid(
+                "geometry.region_array",
+                geo.region_array.clone().unwrap_or_default(),
+                "the regions come from the labels: not with geometry.bands or geometry.quadrants"
+                    .into(),
+            ));
+        }
+        if let Some(names) = &geo.region_names {
+            for (k, n) in names.iter().enumerate() {
+                check_name(&format!("geometry.region_names[{k}]"), n)?;
+                if names[..k].contains(n) {
+                    return Err(invalid(
+                        &format!("geometry.region_names[{k}]"),
+                        n,
+                        "region names must be unique".into(),
+                    ));
+                }
+            }
+        }
         if geo.kind != GeometryKind::Mesh {
             for (key, given) in [
                 ("file", geo.file.is_some()),
@@ -177,6 +204,8 @@ impl Scenario {
                 ("start_cm", geo.start_cm.is_some()),
                 ("angle_origin_cm", geo.angle_origin_cm.is_some()),
                 ("anatomy", geo.anatomy.is_some()),
+                ("region_array", geo.region_array.is_some()),
+                ("region_names", geo.region_names.is_some()),
             ] {
                 if given {
                     return Err(invalid(

@@ -37,6 +37,8 @@ pub struct TriMesh {
     pub vertices: Vec<V3>,
     /// Triangles, three vertex indices each.
     pub triangles: Vec<[usize; 3]>,
+    /// Per-vertex scalar arrays of the file (name, one value per vertex), e.g. region labels.
+    pub point_data: Vec<(String, Vec<f64>)>,
 }
 
 /// The most triangles a mesh may have (a dense segmentation has 10⁵–10⁶).
@@ -154,6 +156,30 @@ pub enum MeshError {
         /// The level.
         level: f64,
     },
+    /// The region array is not in the file.
+    #[error("geometry.region_array = {name}: the file has no such per-vertex array (it has: {available})")]
+    NoRegionArray {
+        /// The name asked for.
+        name: String,
+        /// The arrays the file has.
+        available: String,
+    },
+    /// A region label is not an integer.
+    #[error("geometry.region_array = {name}: vertex {vertex} has the label {value}, not an integer in 0 … 65535")]
+    BadLabel {
+        /// The array.
+        name: String,
+        /// Vertex (file order, from 0).
+        vertex: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// Long triangles crossing too many levels.
+    #[error("the mesh's triangles cross {crossings} level loops in all (at most {MAX_CROSSINGS}): it has long, thin triangles spanning the tube; remesh it isotropically (e.g. MeshLab's 'Remeshing: Isotropic Explicit Remeshing')")]
+    TooManyCrossings {
+        /// Level crossings of all triangles.
+        crossings: u64,
+    },
     /// The mesh is too coarse for the grid.
     #[error("the mesh is too coarse for the grid: its median edge is {median_edge_cm:.3} cm against a grid spacing of {spacing_cm:.3} cm (at most {MAX_EDGE_PER_SPACING} × the spacing; refine the mesh, e.g. with MeshLab's 'Subdivision Surfaces: Loop', or use a coarser grid)")]
     TooCoarse {
@@ -163,6 +189,9 @@ pub enum MeshError {
         spacing_cm: f64,
     },
 }
+
+/// The most level crossings (triangle × level) traced: 3·10⁷, about 2 GB of segments.
+pub const MAX_CROSSINGS: u64 = 30_000_000;
 
 /// The longest median mesh edge allowed, in grid spacings.
 pub const MAX_EDGE_PER_SPACING: f64 = 1.5;
@@ -190,6 +219,8 @@ pub struct MeshOptions {
     pub levels: Option<usize>,
     /// Use the stomach's words (cardia, pylorus, greater curvature).
     pub anatomy: bool,
+    /// Take the regions from this per-vertex array of integer labels.
+    pub region_array: Option<String>,
 }
 
 /// What the parametrisation found, for the log.
@@ -284,6 +315,8 @@ pub struct MeshSurface {
     median_edge: f64,
     anatomy: bool,
     report: MeshReport,
+    /// The vertices and their labels, when the regions come from a label array.
+    labelled: Option<(Vec<V3>, Vec<u16>)>,
 }
 
 impl MeshSurface {
@@ -295,6 +328,10 @@ impl MeshSurface {
             });
         }
         let tube = topology::check(mesh, opts.start)?;
+        let labelled = match &opts.region_array {
+            None => None,
+            Some(name) => Some(labels(mesh, &tube, name)?),
+        };
         let u = harmonic::along_coordinate(&tube)?;
         let m = opts.levels.unwrap_or(1024).max(2);
         let mut levels = trace_levels(&tube, &u, m)?;
@@ -317,7 +354,25 @@ impl MeshSurface {
             median_edge: tube.median_edge,
             anatomy: opts.anatomy,
             report,
+            labelled,
         })
+    }
+
+    /// The regions of the grid nodes `x` from the file's labels (the label of the nearest
+    /// vertex; regions named `label-<value>` in increasing order of the value), or `None`
+    /// without a label array.
+    pub fn label_regions(&self, x: &[V3]) -> Option<(Vec<u16>, Vec<String>)> {
+        let (verts, labels) = self.labelled.as_ref()?;
+        let mut values: Vec<u16> = labels.clone();
+        values.sort_unstable();
+        values.dedup();
+        let names = values.iter().map(|v| format!("label-{v}")).collect();
+        let index = |l: u16| values.binary_search(&l).unwrap_or(0) as u16;
+        let near = Nearest::new(verts, self.median_edge);
+        Some((
+            x.iter().map(|p| index(labels[near.find(*p)])).collect(),
+            names,
+        ))
     }
 
     /// What the parametrisation found.
@@ -371,15 +426,31 @@ fn trace_levels(tube: &Tube, u: &[f64], m: usize) -> Result<Vec<Level>, MeshErro
     let x = &tube.vertices;
     // Segments (level, from-edge, to-edge, from-point).
     type Key = (usize, usize);
-    let mut segs: Vec<(usize, Key, Key, V3)> = Vec::new();
-    for tri in &tube.triangles {
+    // Count the crossings before allocating for them.
+    let range = |tri: &[usize; 3]| {
         let uv = tri.map(|v| u[v]);
         let lo = uv.iter().cloned().fold(f64::INFINITY, f64::min);
         let hi = uv.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        // One level either side of the range: whether a level crosses is decided below by
-        // the same comparison `u ≥ k / m` for both triangles of an edge, not by `u · m`.
         let k0 = ((lo * m as f64).floor() as i64).max(1);
         let k1 = ((hi * m as f64).floor() as i64 + 1).min(m as i64 - 1);
+        (k0, k1)
+    };
+    let crossings: u64 = tube
+        .triangles
+        .iter()
+        .map(|t| {
+            let (k0, k1) = range(t);
+            (k1 - k0 + 1).max(0) as u64
+        })
+        .sum();
+    if crossings > MAX_CROSSINGS {
+        return Err(MeshError::TooManyCrossings { crossings });
+    }
+    let mut segs: Vec<(usize, Key, Key, V3)> = Vec::with_capacity(crossings as usize);
+    for tri in &tube.triangles {
+        // One level either side of the range: whether a level crosses is decided below by
+        // the same comparison `u ≥ k / m` for both triangles of an edge, not by `u · m`.
+        let (k0, k1) = range(tri);
         if k1 < k0 {
             continue;
         }
@@ -487,16 +558,35 @@ fn place_origins(
         .collect();
     let (dirs, words): (Vec<V3>, String) = match landmark {
         Some(p) => {
-            let mut dirs = Vec::with_capacity(n);
-            for k in 0..n {
-                let r = sub(p, centres[k]);
-                let d = axpy(r, -dot(r, tangents[k]), tangents[k]);
-                if norm(d) <= 1e-9 * norm(r).max(1e-300) {
-                    return Err(MeshError::OriginOnAxis {
-                        level: k as f64 / (n - 1) as f64,
-                    });
+            // The landmark's direction at the level nearest to it, carried along the
+            // centreline without twist (each level's direction is the previous one made
+            // perpendicular to the tangent): on a bent tube the landmark seen from a far
+            // level could lie on the other side.
+            let k0 = (0..n)
+                .min_by(|&a, &b| norm(sub(p, centres[a])).total_cmp(&norm(sub(p, centres[b]))))
+                .unwrap_or(0);
+            let r = sub(p, centres[k0]);
+            let d0 = axpy(r, -dot(r, tangents[k0]), tangents[k0]);
+            if norm(d0) <= 1e-9 * norm(r).max(1e-300) {
+                return Err(MeshError::OriginOnAxis {
+                    level: k0 as f64 / (n - 1) as f64,
+                });
+            }
+            let mut dirs = vec![[0.0; 3]; n];
+            dirs[k0] = unit(d0);
+            let carry = |d: V3, t: V3| {
+                let e = axpy(d, -dot(d, t), t);
+                if norm(e) > 1e-12 {
+                    unit(e)
+                } else {
+                    d
                 }
-                dirs.push(unit(d));
+            };
+            for k in k0 + 1..n {
+                dirs[k] = carry(dirs[k - 1], tangents[k]);
+            }
+            for k in (0..k0).rev() {
+                dirs[k] = carry(dirs[k + 1], tangents[k]);
             }
             (
                 dirs,
@@ -600,6 +690,91 @@ fn bend_plane(centres: &[V3]) -> (V3, f64) {
 }
 
 use topology::Tube;
+
+/// The labels of the tube's vertices from the file's array `name`.
+fn labels(mesh: &TriMesh, tube: &Tube, name: &str) -> Result<(Vec<V3>, Vec<u16>), MeshError> {
+    let values = mesh
+        .point_data
+        .iter()
+        .find(|(n, v)| n == name && v.len() == mesh.vertices.len())
+        .map(|(_, v)| v)
+        .ok_or_else(|| MeshError::NoRegionArray {
+            name: name.to_string(),
+            available: if mesh.point_data.is_empty() {
+                "none".into()
+            } else {
+                mesh.point_data
+                    .iter()
+                    .map(|(n, _)| n.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            },
+        })?;
+    let mut out = Vec::with_capacity(tube.vertices.len());
+    for &v in &tube.original_index {
+        let value = values[v];
+        if !(value.fract() == 0.0 && (0.0..=65535.0).contains(&value)) {
+            return Err(MeshError::BadLabel {
+                name: name.to_string(),
+                vertex: v,
+                value,
+            });
+        }
+        out.push(value as u16);
+    }
+    Ok((tube.vertices.clone(), out))
+}
+
+/// Nearest-vertex queries on a uniform bucket grid of about one mesh edge.
+struct Nearest<'a> {
+    pts: &'a [V3],
+    cell: f64,
+    buckets: std::collections::HashMap<[i64; 3], Vec<usize>>,
+}
+
+impl<'a> Nearest<'a> {
+    fn new(pts: &'a [V3], edge: f64) -> Self {
+        let cell = edge.max(1e-9);
+        let mut buckets: std::collections::HashMap<[i64; 3], Vec<usize>> = Default::default();
+        for (k, p) in pts.iter().enumerate() {
+            buckets.entry(Self::key(*p, cell)).or_default().push(k);
+        }
+        Self { pts, cell, buckets }
+    }
+    fn key(p: V3, cell: f64) -> [i64; 3] {
+        p.map(|c| (c / cell).floor() as i64)
+    }
+    /// The nearest vertex: shells of buckets around the query's, widened until the best
+    /// found is nearer than anything outside the shells searched.
+    fn find(&self, p: V3) -> usize {
+        let c = Self::key(p, self.cell);
+        let mut best = (f64::INFINITY, 0);
+        for r in 0i64..=4096 {
+            for dx in -r..=r {
+                for dy in -r..=r {
+                    for dz in -r..=r {
+                        if dx.abs().max(dy.abs()).max(dz.abs()) != r {
+                            continue;
+                        }
+                        if let Some(list) = self.buckets.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) {
+                            for &k in list {
+                                let d = norm(sub(self.pts[k], p));
+                                if d < best.0 {
+                                    best = (d, k);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            // Anything outside shell r is at least r cells away.
+            if best.0 <= r as f64 * self.cell {
+                return best.1;
+            }
+        }
+        best.1
+    }
+}
 
 #[cfg(test)]
 mod tests;

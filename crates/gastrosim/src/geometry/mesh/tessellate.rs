@@ -65,5 +65,6 @@ pub fn tessellate<M: SurfaceMap>(map: &M, tess: Tessellation) -> TriMesh {
     TriMesh {
         vertices,
         triangles,
+        point_data: Vec::new(),
     }
 }

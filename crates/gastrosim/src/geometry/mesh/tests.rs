@@ -115,7 +115,7 @@ fn orientation_numbering_and_start_loop_do_not_change_the_surface() {
     );
     let mut other = TriMesh {
         vertices: vec![[0.0; 3]; n],
-        triangles: Vec::new(),
+        ..Default::default()
     };
     for (v, &p) in perm.iter().enumerate() {
         other.vertices[p] = mesh.vertices[v];
@@ -176,34 +176,59 @@ fn the_greater_curvature_is_found_on_a_tessellated_stomach() {
     assert!(imported.report().angle_origin.contains("greater curvature"));
     let g = Grid::new(64, 64);
     let a = build(&shape, g, &thirds(), Sides::Quadrants).unwrap();
+    // The θ = 0 line of the import runs along the built-in greater curvature: each ring's
+    // θ = 0 node's nearest built-in node is in column 0 or next to it (one column is 5.6°).
+    let worst_column = |b: &crate::geometry::ReferenceSurface| {
+        let mut worst: f64 = 0.0;
+        for j in 4..60 {
+            let p = b.x[g.idx(0, j)];
+            let (mut best, mut at) = (f64::INFINITY, 0);
+            for jj in 0..64 {
+                for i in 0..64 {
+                    let d = norm(sub(a.x[g.idx(i, jj)], p));
+                    if d < best {
+                        best = d;
+                        at = i;
+                    }
+                }
+            }
+            worst = worst.max(360.0 * (at.min(64 - at)) as f64 / 64.0);
+        }
+        worst
+    };
     let b = build(&imported, g, &thirds(), Sides::Quadrants).unwrap();
     let dv = b.volume() / a.volume() - 1.0;
     let len = (b.s2_cm[63] / a.s2_cm[63]) - 1.0;
-    // The θ = 0 line of the import runs along the built-in greater curvature: compare each
-    // ring's θ = 0 node with the built-in ring's nearest node.
-    let mut worst: f64 = 0.0;
-    for j in 4..60 {
-        let p = b.x[g.idx(0, j)];
-        let (mut best, mut at) = (f64::INFINITY, 0);
-        for jj in 0..64 {
-            for i in 0..64 {
-                let d = norm(sub(a.x[g.idx(i, jj)], p));
-                if d < best {
-                    best = d;
-                    at = i;
-                }
-            }
-        }
-        let deg = 360.0 * (at.min(64 - at)) as f64 / 64.0;
-        worst = worst.max(deg);
-    }
+    let worst = worst_column(&b);
+    // θ = 90° is anterior (+z) as on the built-in stomach: the direction is not reversed.
+    let anterior = (4..60).filter(|&j| b.x[g.idx(16, j)][2] > 0.0).count();
+    // A landmark on the fundus's greater curvature, carried along the bent centreline, gives
+    // the same line (seen from the antrum that point lies towards the lesser curvature).
+    let fundus = a.x[g.idx(0, 16)];
+    let c = (0..64).fold([0.0; 3], |s, i| {
+        crate::vec3::add(s, scale(1.0 / 64.0, a.x[g.idx(i, 16)]))
+    });
+    let landmark = axpy(c, 2.0, sub(fundus, c));
+    let with_landmark = MeshSurface::new(
+        &mesh,
+        &MeshOptions {
+            anatomy: true,
+            angle_origin: Some(landmark),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let worst_landmark =
+        worst_column(&build(&with_landmark, g, &thirds(), Sides::Quadrants).unwrap());
     eprintln!(
-        "stomach: volume {dv:.2e}, centreline {len:.2e}, θ = 0 within {worst:.1}°; {}",
+        "stomach: volume {dv:.2e}, centreline {len:.2e}, θ = 0 within {worst:.1}° ({worst_landmark:.1}° from a fundus landmark); {}",
         imported.report().angle_origin
     );
     assert!(dv.abs() < 5e-3, "{dv}");
     assert!(len.abs() < 2e-2, "{len}");
-    assert!(worst <= 17.0, "{worst}");
+    assert!(worst <= 6.0, "{worst}");
+    assert!(worst_landmark <= 6.0, "{worst_landmark}");
+    assert_eq!(anterior, 56, "θ = 90° must be anterior (+z) on every ring");
     assert_eq!(b.words, SurfaceWords::STOMACH);
 }
 

@@ -173,6 +173,14 @@ pub struct GeometrySpec {
     /// Mesh: the stomach's words, bands and quadrants (default true).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub anatomy: Option<bool>,
+    /// Mesh: take the regions from this per-vertex array of integer labels (PLY vertex
+    /// property, VTK/VTP point array) instead of bands and quadrants.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub region_array: Option<String>,
+    /// Mesh with `region_array`: the regions' names, one per distinct label in increasing
+    /// order of the label (default `label-<value>`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub region_names: Option<Vec<String>>,
 }
 
 impl GeometrySpec {
