@@ -46,6 +46,22 @@ fn max_distance(a: &[V3], b: &[V3]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// A vtkio PolyData piece of `mesh`'s triangles on the points `coords` (x, y, z, …).
+fn polydata(mesh: &TriMesh, coords: Vec<f64>) -> vtkio::model::PolyDataPiece {
+    vtkio::model::PolyDataPiece {
+        points: coords.into(),
+        polys: Some(vtkio::model::VertexNumbers::Legacy {
+            num_cells: mesh.triangles.len() as u32,
+            vertices: mesh
+                .triangles
+                .iter()
+                .flat_map(|t| [3, t[0] as u32, t[1] as u32, t[2] as u32])
+                .collect(),
+        }),
+        ..Default::default()
+    }
+}
+
 /// The mesh in every format the readers take, written by other writers than ours where a
 /// crate has one (stl_io, vtkio) and by hand for the text formats.
 fn write_all_formats(mesh: &TriMesh, dir: &Path, mm: f64) -> Vec<std::path::PathBuf> {
@@ -110,23 +126,7 @@ fn write_all_formats(mesh: &TriMesh, dir: &Path, mm: f64) -> Vec<std::path::Path
     std::fs::write(&p, s).unwrap();
     files.push(p);
     // VTK legacy (ASCII) and XML PolyData (binary, base64), both by vtkio.
-    let piece = vtkio::model::PolyDataPiece {
-        points: mesh
-            .vertices
-            .iter()
-            .flat_map(v)
-            .collect::<Vec<f64>>()
-            .into(),
-        polys: Some(vtkio::model::VertexNumbers::Legacy {
-            num_cells: mesh.triangles.len() as u32,
-            vertices: mesh
-                .triangles
-                .iter()
-                .flat_map(|t| [3, t[0] as u32, t[1] as u32, t[2] as u32])
-                .collect(),
-        }),
-        ..Default::default()
-    };
+    let piece = polydata(mesh, mesh.vertices.iter().flat_map(v).collect());
     for (name, legacy) in [("legacy.vtk", true), ("mesh.vtp", false)] {
         let vtk = vtkio::Vtk {
             version: vtkio::model::Version::new((
@@ -327,24 +327,7 @@ fn labels_are_read_from_ply_and_vtp_and_become_the_regions() {
     let ply = dir.path().join("labelled.ply");
     std::fs::write(&ply, text).unwrap();
     let labels: Vec<f64> = mesh.vertices.iter().map(label).collect();
-    let mut piece = vtkio::model::PolyDataPiece {
-        points: mesh
-            .vertices
-            .iter()
-            .flatten()
-            .copied()
-            .collect::<Vec<f64>>()
-            .into(),
-        polys: Some(vtkio::model::VertexNumbers::Legacy {
-            num_cells: mesh.triangles.len() as u32,
-            vertices: mesh
-                .triangles
-                .iter()
-                .flat_map(|t| [3, t[0] as u32, t[1] as u32, t[2] as u32])
-                .collect(),
-        }),
-        ..Default::default()
-    };
+    let mut piece = polydata(&mesh, mesh.vertices.iter().flatten().copied().collect());
     piece
         .data
         .point
