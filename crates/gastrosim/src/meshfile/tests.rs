@@ -400,30 +400,21 @@ fn labels_are_read_from_ply_and_vtp_and_become_the_regions() {
         named.reference_surface().unwrap().region_names,
         ["fundus", "body", "antrum"]
     );
-    let e = crate::scenario::Scenario::from_toml(
-        &base,
-        None,
-        &["geometry.region_names=[\"a\"]".into()],
-    )
-    .unwrap()
-    .reference_surface()
-    .unwrap_err()
-    .to_string();
+    let surface_error = |set: &str| {
+        crate::scenario::Scenario::from_toml(&base, None, &[set.into()])
+            .unwrap()
+            .reference_surface()
+            .unwrap_err()
+            .to_string()
+    };
+    let e = surface_error("geometry.region_names=[\"a\"]");
     assert!(
         e.contains(
             "geometry.region_names = 1 names: the labels of geometry.region_array are 3 values"
         ),
         "{e}"
     );
-    let e = crate::scenario::Scenario::from_toml(
-        &base,
-        None,
-        &["geometry.region_array=\"tissue\"".into()],
-    )
-    .unwrap()
-    .reference_surface()
-    .unwrap_err()
-    .to_string();
+    let e = surface_error("geometry.region_array=\"tissue\"");
     assert!(
         e.contains(
             "geometry.region_array = tissue: the file has no such per-vertex array (it has: label)"

@@ -149,7 +149,8 @@ impl Scenario {
             GeometryKind::Mesh => {
                 let mesh = self.mesh_surface()?;
                 let mut s = geometry::build(&mesh, grid, &bands, sides)?;
-                mesh.check_spacing(mean_spacing(&s))
+                let (around, along) = mean_spacings(s.grid, &s.x);
+                mesh.check_spacing(around.min(along))
                     .map_err(|e| self.mesh_error(e))?;
                 if let Some((region, mut names)) = mesh.label_regions(&s.x) {
                     if let Some(given) = &geo.region_names {
@@ -898,22 +899,6 @@ fn mean_spacings(grid: crate::grid::Grid, x: &[V3]) -> (f64, f64) {
         a / grid.nodes() as f64,
         b / (grid.n1 * (grid.n2 - 1)) as f64,
     )
-}
-
-/// The smaller of a surface's mean node spacings around and along (cm).
-fn mean_spacing(s: &ReferenceSurface) -> f64 {
-    let g = s.grid;
-    let (mut around, mut along) = (0.0, 0.0);
-    for j in 0..g.n2 {
-        for i in 0..g.n1 {
-            around += crate::vec3::norm(crate::vec3::sub(s.x[g.idx(i + 1, j)], s.x[g.idx(i, j)]));
-            if j + 1 < g.n2 {
-                along +=
-                    crate::vec3::norm(crate::vec3::sub(s.x[g.idx(i, j + 1)], s.x[g.idx(i, j)]));
-            }
-        }
-    }
-    (around / (g.n1 * g.n2) as f64).min(along / (g.n1 * (g.n2 - 1)) as f64)
 }
 
 #[cfg(test)]
