@@ -49,6 +49,7 @@ pub mod scenario;
 pub mod simulation;
 pub mod state;
 pub mod surface;
+pub mod sweep;
 pub mod transfer;
 pub mod units;
 pub mod vec3;

@@ -276,7 +276,7 @@ pub struct Metric {
 }
 
 /// The fields whose largest values are outputs.
-const MAX_FIELDS: &[&str] = &[
+pub const MAX_FIELDS: &[&str] = &[
     "T_c", "Ta_c", "Ta_l", "lambda_c", "lambda_l", "phi_c", "phi_l",
 ];
 
@@ -576,21 +576,9 @@ pub fn run_study(
     Ok(study)
 }
 
-/// The summary of an earlier run in `dir` when it is complete, was made by this gastrosim
-/// version and ran the same resolved scenario as `s` (its `scenario.toml`).
+/// The summary of an earlier, complete run of `s` in `dir` by this gastrosim version.
 fn earlier_run(s: &Scenario, dir: &Path) -> Option<Summary> {
-    let text = std::fs::read_to_string(dir.join("scenario.toml")).ok()?;
-    let earlier = Scenario::from_toml(&text, None, &[])
-        .ok()?
-        .resolved()
-        .ok()?;
-    if earlier != s.resolved().ok()? {
-        return None;
-    }
-    let summary: Summary =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()?;
-    (summary.status == Status::Complete && summary.gastrosim_version == env!("CARGO_PKG_VERSION"))
-        .then_some(summary)
+    crate::run::earlier_run(s, dir).filter(|summary| summary.status == Status::Complete)
 }
 
 fn failed_status(e: &RunError) -> Status {

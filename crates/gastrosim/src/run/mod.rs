@@ -310,6 +310,22 @@ pub fn resume(
     finish_manifest(out, result)
 }
 
+/// The summary of an earlier run in `dir` (any status) when it was made by this gastrosim
+/// version and ran the same resolved scenario as `s` (its `scenario.toml`).
+pub fn earlier_run(s: &Scenario, dir: &Path) -> Option<Summary> {
+    let text = std::fs::read_to_string(dir.join("scenario.toml")).ok()?;
+    let earlier = Scenario::from_toml(&text, None, &[])
+        .ok()?
+        .resolved()
+        .ok()?;
+    if earlier != s.resolved().ok()? {
+        return None;
+    }
+    let summary: Summary =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()?;
+    (summary.gastrosim_version == env!("CARGO_PKG_VERSION")).then_some(summary)
+}
+
 /// Compact the manifest of `out` (the commits appended to it); a run that succeeded and
 /// whose manifest cannot be written has failed.
 pub(super) fn finish_manifest(
