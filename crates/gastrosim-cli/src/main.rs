@@ -10,6 +10,8 @@
 //! gastrosim bench [--quick]
 //! gastrosim completions SHELL
 //! gastrosim converge [FILE.toml | --scenario NAME] [--in space|time] [--levels 3] [--ratio R] [--out DIR]
+//! gastrosim sweep SWEEP.toml [--out DIR] [--workers N] [--threads T] [--fresh] [--retry-failed]
+//! mpirun -n N gastrosim sweep SWEEP.toml --mpi [--out DIR]     (a build with --features mpi)
 //! ```
 //! Global options: `--quiet` (only warnings and errors on stderr), `--verbose`.
 //! Exit codes: 0 success, 1 a run that failed (or stopped incomplete) after starting, 2 bad
@@ -22,6 +24,10 @@ use gastrosim::scenario::{Scenario, BUILTINS, DEFAULT_SCENARIO};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
+
+#[cfg(feature = "mpi")]
+mod mpi_sweep;
+mod sweep;
 
 #[derive(Parser)]
 #[command(
@@ -157,6 +163,39 @@ enum Cmd {
         /// scenario by this version (reused by default).
         #[arg(long)]
         fresh: bool,
+    },
+    /// Run a scenario over a design of parameter values (lists, grids, Latin hypercubes,
+    /// Sobol sequences, Saltelli's scheme for Sobol indices), one run per point in
+    /// `<out>/points/p<k>`, and tabulate chosen outputs: `table.csv`, `sweep.json` and, for a
+    /// Saltelli design, `sensitivity.csv`. Resumable: finished points are not run again
+    /// (docs/sweeps.md).
+    Sweep {
+        /// The sweep file (TOML; docs/sweeps.md).
+        spec: PathBuf,
+        /// Override a value of the sweep file, e.g. `--set design.samples=8` or
+        /// `--set base.set.0=grid.around=16` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output folder.
+        #[arg(long, default_value = "results-sweep")]
+        out: PathBuf,
+        /// Points run at once (default: one per core).
+        #[arg(long)]
+        workers: Option<usize>,
+        /// Threads of each point's run (default: the cores divided among the workers; 1
+        /// per rank with --mpi).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Empty the folder's points and run every point again.
+        #[arg(long)]
+        fresh: bool,
+        /// Run the points that failed (or stopped at a limit) again.
+        #[arg(long)]
+        retry_failed: bool,
+        /// Hand the points out to the ranks of an MPI job (`mpirun -n N gastrosim sweep
+        /// FILE --mpi`; a build with `--features mpi`).
+        #[arg(long)]
+        mpi: bool,
     },
     /// Benchmark the electrical kernels (64² … 1024² nodes per layer) and the HH-1952 cable at
     /// one thread and at all threads: a table, and `bench.json` with the machine's description.
@@ -1161,7 +1200,10 @@ fn main() {
     };
     let result = pool.install(|| dispatch(cli.cmd));
     if let Err(f) = result {
-        eprintln!("error: {}", f.msg);
+        // An empty message: said elsewhere (by rank 0 of an MPI sweep).
+        if !f.msg.is_empty() {
+            eprintln!("error: {}", f.msg);
+        }
         std::process::exit(f.code);
     }
 }
@@ -1286,6 +1328,25 @@ fn dispatch(cmd: Option<Cmd>) -> Result<(), Failure> {
             out,
         } => surface_cmd(&file, &scenario, &set, from.as_deref(), frame, &units, &out),
         Cmd::Bench { quick, out } => bench_cmd(quick, &out),
+        Cmd::Sweep {
+            spec,
+            set,
+            out,
+            workers,
+            threads,
+            fresh,
+            retry_failed,
+            mpi,
+        } => sweep::sweep_cmd(sweep::Options {
+            spec: &spec,
+            out: &out,
+            set: &set,
+            workers,
+            threads,
+            fresh,
+            retry_failed,
+            mpi,
+        }),
         Cmd::Keys {
             prefix,
             markdown,

@@ -1059,3 +1059,16 @@ fn a_mesh_scenario_finds_its_file_and_the_surface_goes_back_out() {
         84 + 50 * 480
     );
 }
+
+/// `--mpi` in a build without MPI says how to get one.
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn sweep_mpi_without_the_feature_says_how_to_build_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("s.toml");
+    std::fs::write(&spec, "[base]\n").unwrap();
+    let o = run(&["sweep", spec.to_str().unwrap(), "--mpi"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = error_line(&o);
+    assert!(e.contains("--features mpi"), "{e}");
+}

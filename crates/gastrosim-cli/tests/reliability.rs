@@ -456,3 +456,94 @@ fn assert_same_as(before: &BTreeMap<PathBuf, Vec<u8>>, dir: &Path, what: &str) {
         );
     }
 }
+
+/// A sweep killed with SIGKILL in the middle and started again runs only the points that
+/// had not finished: the finished ones keep their runs (their summaries are untouched), and
+/// the table at the end has every point complete.
+#[test]
+fn a_killed_sweep_restarted_runs_only_the_missing_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("sweep.toml");
+    std::fs::write(
+        &spec,
+        r#"
+outputs = ["volume"]
+[base]
+scenario = "inflation"
+set = ["grid.around=16", "grid.along=17", "output.vtk=false", "output.maps=false"]
+[design]
+kind = "list"
+[[parameter]]
+key = "pressure.p_kPa"
+values = [0.030, 0.035, 0.040, 0.045, 0.050, 0.055, 0.060, 0.065, 0.070, 0.075, 0.080, 0.085]
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("sw");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "sweep".to_string(),
+            spec.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--workers".into(),
+            "1".into(),
+        ];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let complete = || -> BTreeMap<PathBuf, String> {
+        (0..12)
+            .filter_map(|i| {
+                let p = out.join(format!("points/p{i:02}/summary.json"));
+                let text = std::fs::read_to_string(&p).ok()?;
+                text.contains("\"status\": \"complete\"")
+                    .then_some((p, text))
+            })
+            .collect()
+    };
+    let mut child = bin()
+        .args(args(&[]))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while complete().len() < 2 && start.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // SAFETY: sending a signal to our own child process.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGKILL);
+    }
+    child.wait().unwrap();
+    let before = complete();
+    assert!(
+        (2..12).contains(&before.len()),
+        "killed after {} points",
+        before.len()
+    );
+    let o = bin().args(args(&[])).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let note = stderr(&o);
+    let want = format!(
+        "{} to run ({} finished earlier)",
+        12 - before.len(),
+        before.len()
+    );
+    assert!(note.contains(&want), "expected {want:?} in\n{note}");
+    let after = complete();
+    assert_eq!(after.len(), 12);
+    for (p, text) in &before {
+        assert_eq!(&after[p], text, "{} was run again", p.display());
+    }
+    let table = std::fs::read_to_string(out.join("table.csv")).unwrap();
+    assert_eq!(table.matches(",complete,").count(), 12, "{table}");
+    // A third run has nothing left to do.
+    let o = bin().args(args(&[])).output().unwrap();
+    assert!(
+        stderr(&o).contains("0 to run (12 finished earlier)"),
+        "{}",
+        stderr(&o)
+    );
+}
