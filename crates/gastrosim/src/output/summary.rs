@@ -534,6 +534,7 @@ mod spread_tests {
     }
 
     #[test]
+    #[ignore = "slow in debug (20–36 s): release-mode target"]
     fn a_run_says_when_pacemakers_did_not_fire_or_no_wave_spread() {
         assert!(warnings(&[]).is_empty(), "{:?}", warnings(&[]));
         let w = warnings(&[

@@ -777,6 +777,7 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "slow in debug (20–36 s): release-mode target"]
     fn the_probes_record_what_probes_csv_holds() {
         let scn = Scenario::builtin(
             "waves",

@@ -57,6 +57,7 @@ fn run(scn: &crate::scenario::Scenario) -> (Vec<[f64; 3]>, Vec<f64>, f64) {
 }
 
 #[test]
+#[ignore = "slow in debug (20–36 s): release-mode target"]
 fn coupled_run_converges_under_time_refinement() {
     // Electrical step halved with the mechanics step (two electrical steps per mechanics
     // step): the volume change and the displacement field converge at first order (Lie

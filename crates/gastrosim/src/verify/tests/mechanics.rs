@@ -138,6 +138,7 @@ fn closed_end_tube_paper_law_converges_at_second_order() {
 }
 
 #[test]
+#[ignore = "slow in debug (20–36 s): release-mode target"]
 fn closed_end_neo_hookean_tube_matches_reference_values() {
     // docs/paper-notes.md §6: P/(μH/R) = 0.323626 at λθ = 1.1 and 0.527772 at λθ = 1.2 (μH = 10 mN/cm, R = 1 cm).
     for (ratio, lam) in [(0.323626, 1.1), (0.527772, 1.2)] {

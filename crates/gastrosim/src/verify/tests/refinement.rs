@@ -81,6 +81,7 @@ fn a_uniform_contraction_is_the_same_on_a_refined_electrical_grid() {
 }
 
 #[test]
+#[ignore = "slow in debug (20–36 s): release-mode target"]
 fn a_refined_electrical_grid_carries_the_wave_of_the_finer_grid() {
     // The wave's activation times at the mechanics nodes: with the electrical grid refined by
     // 2, a 16 × 31 run must be much closer to the 32 × 61 run than the plain 16 × 31 run is
