@@ -53,7 +53,7 @@ def main():
     outputs = sorted({r["output"] for r in sens if r["parameter"]})
     worst = 0.0
     for out in outputs:
-        col = next(c for c in rows[0] if c == out or c.startswith(out + " ["))
+        col = next(c for c in rows[0] if c == out or c.startswith(out + " ("))
         y = np.array([float(r[col]) for r in rows])
         si = sobol_analyze.analyze(problem, y, calc_second_order=False, print_to_console=False)
         for k, name in enumerate(problem["names"]):

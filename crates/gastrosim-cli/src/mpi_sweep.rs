@@ -37,12 +37,26 @@ pub fn sweep_on_ranks(o: &Options) -> Result<(), Failure> {
     let world = universe.world();
     let (rank, size) = (world.rank(), world.size());
     let threads = o.threads.unwrap_or(1);
-    // Every rank plans; a bad sweep file is refused by each with the same message, and only
-    // rank 0 prints it.
-    let sweep = match Sweep::read(o.spec, o.set, o.out) {
-        Ok(s) => s,
+    // Every rank plans, and all go on only if all could: a rank's plan can differ (a file it
+    // cannot see, a memory limit of its node). Rank 0 says why it refused; another rank that
+    // refused says it with its rank.
+    let planned = Sweep::read(o.spec, o.set, o.out);
+    let mine = i32::from(planned.is_ok());
+    let mut all = 0i32;
+    world.all_reduce_into(&mine, &mut all, mpi::collective::SystemOperation::min());
+    let sweep = match planned {
+        Ok(s) if all == 1 => s,
         Err(e) if rank == 0 => return Err(bad(e.to_string())),
-        Err(_) => return Err(bad(String::new())),
+        Ok(_) if rank == 0 => {
+            return Err(bad(
+                "--mpi: another rank refused the sweep (its message above): every rank must see the files and have the memory".into(),
+            ))
+        }
+        Err(e) => {
+            eprintln!("error: rank {rank}: {e}");
+            return Err(bad(String::new()));
+        }
+        Ok(_) => return Err(bad(String::new())),
     };
     let interrupt = gastrosim::simulation::Interrupt::new();
     install_signal_handlers(&interrupt);
@@ -85,11 +99,13 @@ pub fn sweep_on_ranks(o: &Options) -> Result<(), Failure> {
         Ok(_) => sweep.todo(o.retry_failed),
         Err(_) => Vec::new(),
     };
-    announce(
-        &sweep,
-        todo.len(),
-        &format!("{size} MPI rank(s) × {threads} thread(s)"),
-    );
+    if lock.is_ok() {
+        announce(
+            &sweep,
+            todo.len(),
+            &format!("{size} MPI rank(s) × {threads} thread(s)"),
+        );
+    }
     let queue = Mutex::new(todo.iter().copied().collect::<VecDeque<usize>>());
     let next = || {
         if interrupt.raised().is_some() {

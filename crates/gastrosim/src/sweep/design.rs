@@ -4,7 +4,7 @@
 //! The sampled designs (Latin hypercube, Sobol, Saltelli) draw in the unit cube and map each
 //! coordinate `u ∈ [0, 1)` onto its parameter's range, linearly (`min + u (max − min)`) or on
 //! a log scale (`min (max/min)^u`). The Sobol sequence is the unscrambled one with the
-//! Joe & Kuo (2008) direction numbers (`new-joe-kuo-6.21201`, the `sobol` crate), the same as
+//! Joe & Kuo (2008) direction numbers (the first 1000 dimensions of `new-joe-kuo-6.21201`, the `sobol` crate's `JoeKuoD6::standard`), the same as
 //! SciPy's `qmc.Sobol(scramble=False)` and SALib's; it starts at the origin, and a number of
 //! points that is a power of two keeps its balance (Owen 2020, "On dropping the first Sobol'
 //! point"). The Latin hypercube (McKay, Beckman & Conover 1979) puts one point in each of `n`

@@ -142,7 +142,7 @@ fn show(v: &toml::Value) -> String {
 }
 
 fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
+    if s.contains([',', '"', '\n', '\r']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
         s.to_string()
@@ -236,7 +236,14 @@ impl Sweep {
             base,
             times,
         };
-        sweep.check_outputs()?;
+        let layers: Vec<&str> = sweep
+            .base
+            .electro
+            .as_ref()
+            .map(|e| e.layers.iter().map(|k| k.name()).collect())
+            .unwrap_or_default();
+        let regions = sweep.base.reference_surface()?.region_names;
+        sweep.check_outputs(&regions, &layers)?;
         for i in 0..sweep.points.len() {
             sweep.scenario(i).map_err(|source| SweepError::Point {
                 point: i,
@@ -244,21 +251,61 @@ impl Sweep {
                 source,
             })?;
         }
+        // Last, as it is the slowest: the base builds everything a run builds.
         crate::run::check(&sweep.base).map_err(|e| SweepError::Run(Box::new(e)))?;
         Ok(sweep)
     }
 
-    /// The requested outputs' names, checked against what a run of the base scenario reports.
-    fn check_outputs(&self) -> Result<(), SweepError> {
+    /// The requested outputs' names, checked against what a run of the base scenario reports
+    /// (its regions, its electrical layers, its probes, the activated-area times).
+    fn check_outputs(&self, regions: &[String], layers: &[&str]) -> Result<(), SweepError> {
         let coupled = self.base.time.mode == TimeMode::Electromechanical;
-        let regions = self.base.reference_surface()?.region_names;
         let prefix = if coupled { "max_over_run" } else { "max" };
+        let probes: Vec<&str> = self.base.probes.iter().map(|p| p.name.as_str()).collect();
+        let times: Vec<String> = self.times.iter().map(|t| format!("{t:.1}")).collect();
+        let list = |v: &[&str]| {
+            if v.is_empty() {
+                "(none in this scenario)".to_string()
+            } else {
+                v.join(", ")
+            }
+        };
         for (i, name) in self.spec.outputs.iter().enumerate() {
             let key = format!("outputs[{i}]");
-            if name == "volume"
-                || name.starts_with("activated_area.")
-                || name.starts_with("activation.")
-            {
+            if name == "volume" {
+                continue;
+            }
+            if let Some(rest) = name.strip_prefix("activated_area.") {
+                let (layer, t) = rest.split_once('@').unwrap_or((rest, ""));
+                let t = t.strip_suffix('s').unwrap_or("");
+                if !layers.contains(&layer) || !times.iter().any(|x| x == t) {
+                    return Err(bad(
+                        key,
+                        name,
+                        &format!(
+                            "an activated area is activated_area.<layer>@<t>s with a layer of {} and a time of output_times_s written with one decimal ({})",
+                            list(layers),
+                            times.iter().map(|t| format!("{t}s")).collect::<Vec<_>>().join(", ")
+                        ),
+                    ));
+                }
+                continue;
+            }
+            if let Some(rest) = name.strip_prefix("activation.") {
+                let ok = rest
+                    .rsplit_once('.')
+                    .is_some_and(|(p, l)| probes.contains(&p) && layers.contains(&l));
+                if !ok {
+                    return Err(bad(
+                        key,
+                        name,
+                        &format!(
+                            "an activation time is activation.<probe>.<layer> with a probe of {} and a layer of {}",
+                            list(&probes),
+                            list(layers)
+                        ),
+                    ));
+                }
                 continue;
             }
             let mut parts = name.splitn(3, '.');
@@ -323,12 +370,12 @@ impl Sweep {
             msg: e.to_string(),
         })?;
         if let Ok(earlier) = std::fs::read_to_string(&spec_path) {
-            let same = Spec::from_toml(&earlier, "").is_ok_and(|s| s == self.spec);
+            let same = Spec::from_toml(&earlier, "").is_ok_and(|s| s.same_runs(&self.spec));
             if !same && !fresh {
                 return Err(bad(
                     "--out",
                     self.out.display(),
-                    "holds a different sweep (its sweep.toml): give another folder, or --fresh to run this one there from scratch",
+                    "holds a sweep of other runs (its sweep.toml has another base, design or parameters): give another folder, or --fresh to run this one there from scratch",
                 ));
             }
         }
@@ -371,7 +418,14 @@ impl Sweep {
     pub fn recorded(&self, i: usize) -> Option<(Outcome, Option<Summary>)> {
         let dir = self.point_dir(i);
         let scn = self.scenario(i).ok()?;
-        if let Some(s) = crate::run::earlier_run(&scn, &dir) {
+        let summary = crate::run::earlier_run(&scn, &dir);
+        let finished = summary.as_ref().is_some_and(|s| {
+            matches!(
+                s.status,
+                Status::Complete | Status::Failed | Status::Incomplete
+            )
+        });
+        if let Some(s) = summary.filter(|_| finished || !dir.join(REFUSED_FILE).exists()) {
             let status = match s.status {
                 // A run killed without a word left `running`: it was interrupted.
                 Status::Running => Status::Interrupted,
@@ -388,13 +442,15 @@ impl Sweep {
         }
         #[derive(Deserialize)]
         struct Refused {
-            overrides: Vec<String>,
+            scenario: String,
+            gastrosim_version: String,
             #[serde(flatten)]
             outcome: Outcome,
         }
         let text = std::fs::read_to_string(dir.join(REFUSED_FILE)).ok()?;
         let r: Refused = serde_json::from_str(&text).ok()?;
-        (r.overrides == self.overrides(i)).then_some((r.outcome, None))
+        (r.scenario == scn.to_toml() && r.gastrosim_version == env!("CARGO_PKG_VERSION"))
+            .then_some((r.outcome, None))
     }
 
     /// The points that still need running: those without a finished run (and the failed
@@ -417,11 +473,26 @@ impl Sweep {
         let mut silent = crate::run::Silent;
         let resumable = matches!(self.recorded(i), Some((o, _)) if o.status == Status::Interrupted)
             && dir.join(crate::run::CHECKPOINT_FILE).exists();
-        let result = match self.scenario(i) {
-            Err(e) => Err(RunError::Scenario(e)),
-            Ok(_) if resumable => crate::run::resume(&dir, &mut silent, opts),
-            Ok(scn) => crate::run::run_with(&scn, &dir, &mut silent, opts),
-        };
+        // A panic is a bug of ours, not of the point; it must not take the sweep with it.
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            match self.scenario(i) {
+                Err(e) => Err(RunError::Scenario(e)),
+                Ok(_) if resumable => crate::run::resume(&dir, &mut silent, opts),
+                Ok(scn) => crate::run::run_with(&scn, &dir, &mut silent, opts),
+            }
+        }))
+        .unwrap_or_else(|panic| {
+            let why = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default();
+            Err(RunError::Failed {
+                message: format!("the run panicked (a bug of gastrosim; please report it): {why}"),
+                summary_written: false,
+                source: None,
+            })
+        });
         let wall_s = start.elapsed().as_secs_f64();
         match result {
             Ok(o) => Outcome {
@@ -440,10 +511,16 @@ impl Sweep {
                     reason: Some(e.to_string()),
                     wall_s,
                 };
-                // A run that refused its input wrote no summary: say why in the folder.
-                if !dir.join("summary.json").exists() || self.recorded(i).is_none() {
+                // A run that refused its input (or panicked) left no finished summary: say
+                // why in the folder.
+                let summarised = self
+                    .recorded(i)
+                    .is_some_and(|(o, s)| s.is_some() && o.finished());
+                if !summarised && status != Status::Interrupted {
                     let record = serde_json::json!({
                         "overrides": self.overrides(i),
+                        "scenario": self.scenario(i).map(|s| s.to_toml()).unwrap_or_default(),
+                        "gastrosim_version": env!("CARGO_PKG_VERSION"),
                         "status": outcome.status,
                         "reason": outcome.reason,
                         "wall_s": outcome.wall_s,
@@ -624,7 +701,7 @@ fn labelled(name: &str, unit: &str) -> String {
     if unit.is_empty() {
         name.to_string()
     } else {
-        format!("{name} [{unit}]")
+        format!("{name} ({unit})")
     }
 }
 

@@ -145,6 +145,17 @@ impl Spec {
         })
     }
 
+    /// Whether `other` runs the same points (the same base, design and parameters; the
+    /// outputs, their times, the name and the bootstrap may differ).
+    pub fn same_runs(&self, other: &Spec) -> bool {
+        let (a, b) = (&self.design, &other.design);
+        self.base == other.base
+            && self.parameters == other.parameters
+            && a.kind == b.kind
+            && a.samples == b.samples
+            && (a.seed == b.seed || a.kind != Kind::LatinHypercube)
+    }
+
     /// The design's size and the parameters' values or ranges, checked.
     pub(super) fn check(&self) -> Result<(), SweepError> {
         let k = self.parameters.len();
@@ -231,6 +242,23 @@ impl Spec {
                     }
                 }
             }
+        }
+        // The Sobol direction numbers are Joe & Kuo's first 1000 dimensions.
+        let dims = match kind {
+            Kind::Sobol => k,
+            Kind::Saltelli => 2 * k,
+            _ => 0,
+        };
+        if dims > 1000 {
+            return Err(bad(
+                "parameter",
+                format!("{k} parameters"),
+                &format!(
+                    "design.kind = {} takes at most {} parameters (a Sobol sequence of at most 1000 dimensions)",
+                    kind.name(),
+                    if kind == Kind::Saltelli { 500 } else { 1000 }
+                ),
+            ));
         }
         let points = self.points_count()?;
         if points == 0 || points > MAX_POINTS {

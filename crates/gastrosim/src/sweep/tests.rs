@@ -46,7 +46,7 @@ fn a_list_sweep_tabulates_every_point_and_resumes_only_the_missing_ones() {
     let lines: Vec<&str> = table.lines().collect();
     assert_eq!(
         lines[0],
-        "point,pressure.p_kPa [kPa],status,volume [mL],max.T_c.(all) [mN/cm],max.lambda_c.(all) [1],reason"
+        "point,pressure.p_kPa (kPa),status,volume (mL),max.T_c.(all) (mN/cm),max.lambda_c.(all) (1),reason"
     );
     assert_eq!(lines.len(), 4);
     // The volume grows with the pressure, and each row is the point's own summary.
@@ -82,6 +82,17 @@ fn a_list_sweep_tabulates_every_point_and_resumes_only_the_missing_ones() {
         table
     );
 
+    // Other outputs of the same runs need no rerun: the table is made again.
+    let fewer = plan(
+        &spec_text(LIST, PRESSURES).replace(r#", "max.lambda_c.(all)""#, ""),
+        dir.path(),
+    )
+    .unwrap();
+    drop(fewer.prepare(false).unwrap());
+    assert!(fewer.todo(false).is_empty());
+    let r = fewer.finish().unwrap();
+    assert_eq!((r.complete, r.outputs.len()), (3, 2));
+
     // Another sweep in the same folder is refused, unless fresh.
     let other = plan(
         &spec_text(LIST, &PRESSURES.replace("0.15", "0.2")),
@@ -89,7 +100,7 @@ fn a_list_sweep_tabulates_every_point_and_resumes_only_the_missing_ones() {
     )
     .unwrap();
     let e = other.prepare(false).unwrap_err().to_string();
-    assert!(e.contains("holds a different sweep"), "{e}");
+    assert!(e.contains("holds a sweep of other runs"), "{e}");
     drop(other.prepare(true).unwrap());
     assert_eq!(other.todo(false), [0, 1, 2]);
 }
@@ -128,6 +139,13 @@ values = [1e-4, 10.0]
     // A failed point is finished: not rerun unless asked.
     assert!(s.todo(false).is_empty());
     assert_eq!(s.todo(true), [1]);
+    // Its record counts for its own scenario only: with another base it is run again.
+    let other = plan(
+        &text.replace("time.t_end_s=0.01", "time.t_end_s=0.02"),
+        dir.path(),
+    )
+    .unwrap();
+    assert_eq!(other.todo(false), [0, 1]);
 }
 
 #[test]
@@ -266,6 +284,23 @@ fn bad_sweep_files_are_refused_with_the_key() {
             spec_text(LIST, PRESSURES).replace("[design]", "[design]\ncolour = 1"),
             "test.toml: unknown field `colour`",
         ),
+        (
+            spec_text(LIST, PRESSURES).replace("outputs = [\"volume\"", "outputs = [\"activated_area.circular@0.8s\""),
+            "outputs[0] = activated_area.circular@0.8s: an activated area is activated_area.<layer>@<t>s with a layer of (none in this scenario)",
+        ),
+        (
+            spec_text(LIST, PRESSURES).replace("outputs = [\"volume\"", "outputs = [\"activation.antrum.circular\""),
+            "outputs[0] = activation.antrum.circular: an activation time is activation.<probe>.<layer> with a probe of",
+        ),
+        (
+            spec_text(
+                "kind = \"saltelli\"\nsamples = 2",
+                &(0..501)
+                    .map(|i| format!("[[parameter]]\nkey = \"k{i}\"\nmin = 0.0\nmax = 1.0\n"))
+                    .collect::<String>(),
+            ),
+            "parameter = 501 parameters: design.kind = saltelli takes at most 500 parameters",
+        ),
     ];
     for (text, want) in cases {
         let e = plan(&text, dir.path()).unwrap_err().to_string();
@@ -294,4 +329,46 @@ fn an_interrupted_sweep_runs_nothing_more_and_says_what_is_pending() {
         table.lines().skip(1).all(|l| l.contains(",pending,,,,")),
         "{table}"
     );
+}
+
+#[test]
+fn electrical_outputs_are_named_by_the_scenarios_layers_probes_and_times() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = |outputs: &str| {
+        format!(
+            r#"
+outputs = [{outputs}]
+output_times_s = [0.1]
+[base]
+scenario = "waves"
+set = ["grid.around=16", "grid.along=16", "time.t_end_s=0.2"]
+[design]
+kind = "list"
+[[parameter]]
+key = "pacemaker.0.radius_cm"
+values = [3.5]
+"#
+        )
+    };
+    let probe = Scenario::builtin("waves", &[]).unwrap().probes[0]
+        .name
+        .clone();
+    let good = format!(
+        r#""activated_area.circular@0.1s", "activated_area.longitudinal@0.1s", "activation.{probe}.circular", "max.phi_c.(all)""#
+    );
+    plan(&text(&good), dir.path()).unwrap();
+    for (bad, want) in [
+        (
+            r#""activated_area.circular@0.15s""#,
+            "a time of output_times_s written with one decimal (0.1s)",
+        ),
+        (
+            r#""activated_area.icc@0.1s""#,
+            "a layer of circular, longitudinal",
+        ),
+        (r#""activation.nowhere.circular""#, "an activation time is"),
+    ] {
+        let e = plan(&text(bad), dir.path()).unwrap_err().to_string();
+        assert!(e.contains(want), "expected {want:?} in\n{e}");
+    }
 }
