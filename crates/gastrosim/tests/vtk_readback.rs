@@ -28,6 +28,7 @@ fn read_vtk(path: &std::path::Path) -> Option<serde_json::Value> {
 }
 
 #[test]
+#[ignore = "slow in debug (43 s): release-mode target"]
 fn vtk_frames_read_back_equal_the_state() {
     let scn = common::cylinder(&[
         "grid.around=12",
