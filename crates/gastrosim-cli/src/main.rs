@@ -11,7 +11,7 @@
 //! gastrosim completions SHELL
 //! gastrosim converge [FILE.toml | --scenario NAME] [--in space|time] [--levels 3] [--ratio R] [--out DIR]
 //! gastrosim sweep SWEEP.toml [--out DIR] [--workers N] [--threads T] [--fresh] [--retry-failed]
-//! mpirun -n N gastrosim sweep SWEEP.toml --mpi [--out DIR]     (a build with --features mpi)
+//! mpirun -n N gastrosim sweep SWEEP.toml --mpi [--out DIR]     (a build with --features gastrosim-cli/mpi)
 //! ```
 //! Global options: `--quiet` (only warnings and errors on stderr), `--verbose`.
 //! Exit codes: 0 success, 1 a run that failed (or stopped incomplete) after starting, 2 bad
@@ -193,7 +193,7 @@ enum Cmd {
         #[arg(long)]
         retry_failed: bool,
         /// Hand the points out to the ranks of an MPI job (`mpirun -n N gastrosim sweep
-        /// FILE --mpi`; a build with `--features mpi`).
+        /// FILE --mpi`; a build with `--features gastrosim-cli/mpi`).
         #[arg(long)]
         mpi: bool,
     },

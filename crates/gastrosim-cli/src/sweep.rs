@@ -113,7 +113,7 @@ pub fn sweep_cmd(o: Options) -> Result<(), Failure> {
         return super::mpi_sweep::sweep_on_ranks(&o);
         #[cfg(not(feature = "mpi"))]
         return Err(bad(
-            "--mpi: this gastrosim was built without MPI; build it with `cargo build --release --features mpi` (Open MPI's development files installed, docs/sweeps.md)".into(),
+            "--mpi: this gastrosim was built without MPI; build it with `cargo build --release --features gastrosim-cli/mpi` (Open MPI's development files installed, docs/sweeps.md)".into(),
         ));
     }
     let sweep = Sweep::read(o.spec, o.set, o.out).map_err(|e| bad(e.to_string()))?;

@@ -1070,5 +1070,5 @@ fn sweep_mpi_without_the_feature_says_how_to_build_it() {
     let o = run(&["sweep", spec.to_str().unwrap(), "--mpi"]);
     assert_eq!(o.status.code(), Some(2));
     let e = error_line(&o);
-    assert!(e.contains("--features mpi"), "{e}");
+    assert!(e.contains("--features gastrosim-cli/mpi"), "{e}");
 }
