@@ -548,26 +548,25 @@ impl Sweep {
                 Some((o, _)) => o.status.name(),
                 None => "pending",
             };
-            let (outcome, summary) = recorded.unwrap_or((
-                Outcome {
-                    status: Status::Interrupted,
-                    reason: None,
-                    wall_s: 0.0,
-                },
-                None,
-            ));
+            let (outcome, summary) = match recorded {
+                Some((o, s)) => (Some(o), s),
+                None => (None, None),
+            };
             // Only a complete run's outputs are results; the others' are left empty.
+            let complete = outcome
+                .as_ref()
+                .is_some_and(|o| o.status == Status::Complete);
             let metrics = summary
                 .as_ref()
-                .filter(|_| outcome.status == Status::Complete)
+                .filter(|_| complete)
                 .map(|s| crate::converge::metrics(s, &self.times))
                 .unwrap_or_default();
             rows.push(Row {
                 point: i,
                 overrides: self.overrides(i),
                 state,
-                reason: outcome.reason.clone(),
-                wall_s: outcome.wall_s,
+                reason: outcome.as_ref().and_then(|o| o.reason.clone()),
+                wall_s: outcome.as_ref().map_or(0.0, |o| o.wall_s),
                 outcome,
                 metrics: metrics.into_iter().map(|m| (m.name.clone(), m)).collect(),
             });
@@ -585,7 +584,10 @@ impl Sweep {
             points: rows.len(),
             complete: count(&rows, |o| o.status == Status::Complete),
             failed: count(&rows, |o| o.finished() && o.status != Status::Complete),
-            unfinished: count(&rows, |o| !o.finished()),
+            unfinished: rows
+                .iter()
+                .filter(|r| !r.outcome.as_ref().is_some_and(Outcome::finished))
+                .count(),
             parameters: self.parameters.clone(),
             outputs,
             rows,
@@ -658,7 +660,7 @@ impl Sweep {
                 let y: Vec<Option<f64>> = rows
                     .iter()
                     .map(|r| {
-                        (r.outcome.status == Status::Complete)
+                        r.complete()
                             .then(|| r.metrics.get(&c.name).map(|m| m.value))
                             .flatten()
                     })
@@ -721,13 +723,18 @@ fn default_rank(name: &str) -> (u8, String) {
 }
 
 fn count(rows: &[Row], f: impl Fn(&Outcome) -> bool) -> usize {
-    rows.iter().filter(|r| f(&r.outcome)).count()
+    rows.iter()
+        .filter(|r| r.outcome.as_ref().is_some_and(&f))
+        .count()
 }
 
 fn sweep_status(rows: &[Row]) -> &'static str {
-    if rows.iter().any(|r| !r.outcome.finished()) {
+    if rows
+        .iter()
+        .any(|r| !r.outcome.as_ref().is_some_and(Outcome::finished))
+    {
         "incomplete"
-    } else if rows.iter().all(|r| r.outcome.status == Status::Complete) {
+    } else if rows.iter().all(Row::complete) {
         "complete"
     } else {
         "complete-with-failed-points"
@@ -785,9 +792,9 @@ pub struct Row {
     /// `complete`, `failed`, `incomplete`, `interrupted` (or killed), or `pending` (never
     /// started).
     pub state: &'static str,
-    /// How its run ended (for a pending point: interrupted, no reason, no wall time).
+    /// How its run ended (`None`: pending).
     #[serde(skip)]
-    pub outcome: Outcome,
+    pub outcome: Option<Outcome>,
     /// Why it is not complete.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
@@ -796,6 +803,15 @@ pub struct Row {
     /// Its outputs (a complete point's: every output its summary gives).
     #[serde(skip)]
     pub metrics: BTreeMap<String, Metric>,
+}
+
+impl Row {
+    /// Whether its run is complete.
+    pub fn complete(&self) -> bool {
+        self.outcome
+            .as_ref()
+            .is_some_and(|o| o.status == Status::Complete)
+    }
 }
 
 /// An output column.
@@ -873,7 +889,7 @@ impl Report {
                 }
             }
             s += ",";
-            s += &csv_field(r.outcome.reason.as_deref().unwrap_or(""));
+            s += &csv_field(r.reason.as_deref().unwrap_or(""));
             s += "\n";
         }
         s

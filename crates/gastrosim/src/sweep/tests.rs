@@ -124,8 +124,8 @@ values = [1e-4, 10.0]
     assert_eq!(r.status, "complete-with-failed-points");
     assert_eq!((r.complete, r.failed, r.unfinished), (1, 1, 0));
     let bad = &r.rows[1];
-    assert_eq!(bad.outcome.status, Status::Failed);
-    let why = bad.outcome.reason.as_deref().unwrap();
+    assert_eq!(bad.outcome.as_ref().unwrap().status, Status::Failed);
+    let why = bad.reason.as_deref().unwrap();
     assert!(why.contains("time.dt_s"), "{why}");
     let table = std::fs::read_to_string(dir.path().join("table.csv")).unwrap();
     assert!(
